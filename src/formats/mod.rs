@@ -1,0 +1,104 @@
+//! Files in and out: the CSV recording and angles formats.
+//!
+//! Readers take any `BufRead` plus a source name for messages; every error
+//! names the source, the line and the column. Writers take any `Write`.
+
+pub mod angles_csv;
+pub mod recording_csv;
+
+use crate::kinematics::SensorFrame;
+use std::fmt;
+
+/// A recording: one time stamp (seconds) and one sensor frame per sample.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct Recording {
+    pub times: Vec<f64>,
+    pub frames: Vec<SensorFrame>,
+}
+
+impl Recording {
+    pub fn len(&self) -> usize {
+        self.frames.len()
+    }
+
+    pub fn is_empty(&self) -> bool {
+        self.frames.is_empty()
+    }
+
+    /// The indices of the frames with `from ≤ t < to`.
+    pub fn window(&self, from: f64, to: f64) -> std::ops::Range<usize> {
+        let start = self.times.partition_point(|&t| t < from);
+        let end = self.times.partition_point(|&t| t < to);
+        start..end.max(start)
+    }
+
+    /// The sample rate estimated from the median time step, in Hz.
+    pub fn rate_hz(&self) -> Option<f64> {
+        let mut steps: Vec<f64> = self.times.windows(2).map(|w| w[1] - w[0]).collect();
+        if steps.is_empty() {
+            return None;
+        }
+        steps.sort_by(f64::total_cmp);
+        let median = steps[steps.len() / 2];
+        (median > 0.0).then(|| 1.0 / median)
+    }
+}
+
+/// A malformed input file: where, and what is wrong.
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+pub struct FormatError {
+    pub source_name: String,
+    /// 1-based line number; 0 when the problem is the file as a whole.
+    pub line: usize,
+    pub column: Option<String>,
+    pub message: String,
+}
+
+impl fmt::Display for FormatError {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        write!(f, "{}", self.source_name)?;
+        if self.line > 0 {
+            write!(f, ":{}", self.line)?;
+        }
+        if let Some(c) = &self.column {
+            write!(f, ", column `{c}`")?;
+        }
+        write!(f, ": {}", self.message)
+    }
+}
+
+impl FormatError {
+    pub(crate) fn new(
+        source_name: &str,
+        line: usize,
+        column: Option<&str>,
+        message: impl Into<String>,
+    ) -> Self {
+        FormatError {
+            source_name: source_name.to_owned(),
+            line,
+            column: column.map(str::to_owned),
+            message: message.into(),
+        }
+    }
+}
+
+/// The ways reading a file can fail.
+#[derive(Debug, thiserror::Error)]
+pub enum ReadError {
+    #[error("{0}")]
+    Format(#[from] FormatError),
+    #[error("reading {source_name}: {source}")]
+    Io {
+        source_name: String,
+        #[source]
+        source: std::io::Error,
+    },
+}
+
+/// Formats a time or an angle for the CSV files: enough digits to carry the
+/// solver's precision through a round trip of the file.
+pub(crate) fn write_number(out: &mut String, value: f64, decimals: usize) {
+    use std::fmt::Write;
+    let _ = write!(out, "{value:.decimals$}");
+}

@@ -1,0 +1,411 @@
+//! The N-pose calibration (seed §3.1, eqs. 9–10, as METHOD.md states it).
+//!
+//! The subject stands still; every segment frame is then assumed parallel to
+//! one body frame `B0 = q_z(ψ0) ⊗ C`, where `ψ0` is the heading of the pelvis
+//! sensor's forward axis and `C = q_x(+90°)` maps segment axes to G for a
+//! subject facing +X. Each sensor's offset is `q_SB = q̄_GS* ⊗ q_GB(cal)`,
+//! with `q_GB(cal) = B0` in the N-pose, or `B0 ⊗` the declared joint
+//! rotations along the chain when the patient holds another reference pose.
+
+use super::Quat;
+use super::mean::markley_mean;
+use super::rotation::{Axis, elementary};
+use super::skeleton::{Joint, SEGMENTS, Segment};
+use super::solver::{SensorFrame, joint_rotation};
+use nalgebra::{Unit, Vector3};
+use std::f64::consts::FRAC_PI_2;
+use std::fmt;
+use std::str::FromStr;
+
+/// How a calibration was obtained. Only the seed's static N-pose exists
+/// today; functional calibrations will be further variants.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, Default)]
+pub enum CalibrationMethod {
+    #[default]
+    NPose,
+}
+
+impl CalibrationMethod {
+    pub const fn name(self) -> &'static str {
+        match self {
+            CalibrationMethod::NPose => "n_pose",
+        }
+    }
+}
+
+/// The pelvis sensor's axis that points where the subject faces, in sensor
+/// coordinates: a signed axis (`+z`, `-x`, …) or any unit vector (`0,0.1,1`).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct ForwardAxis(Unit<Vector3<f64>>);
+
+impl ForwardAxis {
+    /// The default, `+z`, the convention of Xsens pelvis mounts at L5/S1.
+    pub fn plus_z() -> ForwardAxis {
+        ForwardAxis(Vector3::z_axis())
+    }
+
+    /// A forward axis from a vector, `None` for a zero or non-finite one.
+    pub fn from_vector(v: Vector3<f64>) -> Option<ForwardAxis> {
+        if !v.iter().all(|x| x.is_finite()) {
+            return None;
+        }
+        Unit::try_new(v, 1e-9).map(ForwardAxis)
+    }
+
+    pub fn vector(&self) -> Vector3<f64> {
+        self.0.into_inner()
+    }
+}
+
+impl Default for ForwardAxis {
+    fn default() -> Self {
+        ForwardAxis::plus_z()
+    }
+}
+
+impl fmt::Display for ForwardAxis {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        let v = self.vector();
+        for (axis, name) in [(Axis::X, "x"), (Axis::Y, "y"), (Axis::Z, "z")] {
+            let u = axis.unit();
+            if (v - u).norm() < 1e-12 {
+                return write!(f, "+{name}");
+            }
+            if (v + u).norm() < 1e-12 {
+                return write!(f, "-{name}");
+            }
+        }
+        write!(f, "{},{},{}", v.x, v.y, v.z)
+    }
+}
+
+/// A forward axis that is neither a signed axis nor a usable vector.
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+#[error(
+    "`{0}` is not a forward axis: use a signed sensor axis such as `+z` or `-x`, or a vector `x,y,z`"
+)]
+pub struct BadForwardAxis(pub String);
+
+impl FromStr for ForwardAxis {
+    type Err = BadForwardAxis;
+    fn from_str(s: &str) -> Result<Self, Self::Err> {
+        let bad = || BadForwardAxis(s.to_owned());
+        let t = s.trim().to_ascii_lowercase();
+        let signed = |sign: f64, rest: &str| -> Option<ForwardAxis> {
+            let axis = match rest {
+                "x" => Axis::X,
+                "y" => Axis::Y,
+                "z" => Axis::Z,
+                _ => return None,
+            };
+            ForwardAxis::from_vector(sign * axis.unit())
+        };
+        if let Some(rest) = t.strip_prefix('+') {
+            return signed(1.0, rest).ok_or_else(bad);
+        }
+        if let Some(rest) = t.strip_prefix('-') {
+            if let Some(a) = signed(-1.0, rest) {
+                return Ok(a);
+            }
+        }
+        if let Some(a) = signed(1.0, &t) {
+            return Ok(a);
+        }
+        let parts: Vec<f64> = t
+            .split(',')
+            .map(|p| p.trim().parse::<f64>())
+            .collect::<Result<_, _>>()
+            .map_err(|_| bad())?;
+        match parts[..] {
+            [x, y, z] => ForwardAxis::from_vector(Vector3::new(x, y, z)).ok_or_else(bad),
+            _ => Err(bad()),
+        }
+    }
+}
+
+/// The joint angles the patient actually held during calibration, in the
+/// clinical convention (degrees; rows in [`Joint::ALL`] order, columns
+/// flexion, adduction, internal rotation). All zero is the N-pose.
+#[derive(Clone, Copy, Debug, PartialEq, Default)]
+pub struct ReferencePose {
+    pub joints: [[f64; 3]; 6],
+}
+
+impl ReferencePose {
+    pub fn is_n_pose(&self) -> bool {
+        self.joints.iter().flatten().all(|&a| a == 0.0)
+    }
+
+    /// The joint rotation `Θ = q_z(α) ⊗ q_x(β) ⊗ q_y(γ)` for a joint's
+    /// declared clinical angles.
+    pub fn joint_rotation(&self, joint: Joint) -> Quat {
+        joint_rotation(joint, self.joints[joint.index()])
+    }
+
+    /// Segment orientations relative to `B0` in this pose: identity for the
+    /// pelvis, then the declared joint rotations composed down each leg.
+    pub fn segment_offsets(&self) -> [Quat; 7] {
+        let mut out = [Quat::identity(); 7];
+        // Joint::ALL lists hips before knees before ankles, so every parent
+        // is set before its child.
+        for joint in Joint::ALL {
+            out[joint.child().index()] = out[joint.parent().index()] * self.joint_rotation(joint);
+        }
+        out
+    }
+}
+
+/// Calibration settings.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct CalibrationOptions {
+    pub method: CalibrationMethod,
+    pub pelvis_forward_axis: ForwardAxis,
+    /// The largest angle (degrees) a sensor may stray from its mean during
+    /// the window; more fails the calibration.
+    pub stillness_limit_deg: f64,
+    pub reference_pose: ReferencePose,
+}
+
+impl CalibrationOptions {
+    pub const DEFAULT_STILLNESS_LIMIT_DEG: f64 = 3.0;
+}
+
+impl Default for CalibrationOptions {
+    fn default() -> Self {
+        CalibrationOptions {
+            method: CalibrationMethod::NPose,
+            pelvis_forward_axis: ForwardAxis::plus_z(),
+            stillness_limit_deg: Self::DEFAULT_STILLNESS_LIMIT_DEG,
+            reference_pose: ReferencePose::default(),
+        }
+    }
+}
+
+/// How one sensor behaved during the calibration window.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct SensorQuality {
+    /// The largest angle of a sample from the sensor's mean, degrees.
+    pub stillness_deg: f64,
+    /// How many samples of this sensor the window held.
+    pub samples: usize,
+}
+
+/// A sensor-to-body calibration: everything the solver needs, and the figures
+/// that tell a clinician whether to trust it.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Calibration {
+    pub method: CalibrationMethod,
+    pub pelvis_forward_axis: ForwardAxis,
+    pub reference_pose: ReferencePose,
+    /// `ψ0`, radians: the heading of the subject in G at calibration.
+    pub heading_rad: f64,
+    /// `q_SB` per segment, in [`SEGMENTS`] order.
+    pub sensor_to_segment: [Quat; 7],
+    pub quality: [SensorQuality; 7],
+    /// The number of frames in the window.
+    pub window_frames: usize,
+    pub warnings: Vec<String>,
+}
+
+/// Why a calibration failed.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum CalibrationError {
+    #[error("the calibration window holds no frames")]
+    EmptyWindow,
+    #[error("sensor {segment} has no sample in the calibration window")]
+    NoSamples { segment: Segment },
+    #[error(
+        "sensor {segment} moved {angle_deg:.2}° during calibration, more than the stillness limit of {limit_deg}°"
+    )]
+    SensorMoved {
+        segment: Segment,
+        angle_deg: f64,
+        limit_deg: f64,
+    },
+    #[error(
+        "the pelvis forward axis {axis} points {from_vertical_deg:.1}° from vertical (less than 20°): it cannot define a heading"
+    )]
+    ForwardAxisVertical {
+        axis: ForwardAxis,
+        from_vertical_deg: f64,
+    },
+    #[error("{field}: {reason}")]
+    InvalidOption { field: &'static str, reason: String },
+}
+
+/// The forward axis must be at least this far from vertical.
+const MIN_FORWARD_FROM_VERTICAL_DEG: f64 = 20.0;
+/// Past this tilt from horizontal the heading is still defined, but worth a warning.
+const WARN_FORWARD_TILT_DEG: f64 = 30.0;
+
+impl Calibration {
+    /// Calibrates on a still window. Frames may lack sensors; each sensor
+    /// needs at least one sample.
+    ///
+    /// ```
+    /// use gaitq::kinematics::{Calibration, CalibrationOptions, SensorFrame, Quat};
+    /// // Every sensor reads identity: the pelvis +z (forward) points along
+    /// // global +Z (up), which cannot define a heading.
+    /// let frame = SensorFrame { orientations: [Some(Quat::identity()); 7] };
+    /// let err = Calibration::n_pose(&[frame], &CalibrationOptions::default()).unwrap_err();
+    /// assert!(err.to_string().contains("cannot define a heading"));
+    /// ```
+    pub fn n_pose(
+        window: &[SensorFrame],
+        options: &CalibrationOptions,
+    ) -> Result<Calibration, CalibrationError> {
+        let limit = options.stillness_limit_deg;
+        if !(limit.is_finite() && limit > 0.0) {
+            return Err(CalibrationError::InvalidOption {
+                field: "stillness_limit_deg",
+                reason: format!("must be a positive number of degrees, got {limit}"),
+            });
+        }
+        if let Some((j, a)) = options
+            .reference_pose
+            .joints
+            .iter()
+            .enumerate()
+            .flat_map(|(j, row)| row.iter().map(move |a| (j, *a)))
+            .find(|(_, a)| !(a.is_finite() && a.abs() <= 180.0))
+        {
+            return Err(CalibrationError::InvalidOption {
+                field: "reference_pose",
+                reason: format!(
+                    "{} angle {a} is not a finite angle within ±180°",
+                    Joint::ALL[j]
+                ),
+            });
+        }
+        if window.is_empty() {
+            return Err(CalibrationError::EmptyWindow);
+        }
+
+        let mut warnings = Vec::new();
+        let mut means = [Quat::identity(); 7];
+        let mut quality = [SensorQuality {
+            stillness_deg: 0.0,
+            samples: 0,
+        }; 7];
+        for seg in SEGMENTS {
+            let samples = window.iter().filter_map(|f| f.orientations[seg.index()]);
+            let m = markley_mean(samples).ok_or(CalibrationError::NoSamples { segment: seg })?;
+            if m.max_deviation_deg > limit {
+                return Err(CalibrationError::SensorMoved {
+                    segment: seg,
+                    angle_deg: m.max_deviation_deg,
+                    limit_deg: limit,
+                });
+            }
+            if m.max_deviation_deg > 0.5 * limit {
+                warnings.push(format!(
+                    "{seg} moved {:.2}° during calibration (limit {limit}°)",
+                    m.max_deviation_deg
+                ));
+            }
+            if m.samples < window.len() {
+                warnings.push(format!(
+                    "{seg} is missing in {} of {} calibration frames",
+                    window.len() - m.samples,
+                    window.len()
+                ));
+            }
+            means[seg.index()] = m.mean;
+            quality[seg.index()] = SensorQuality {
+                stillness_deg: m.max_deviation_deg,
+                samples: m.samples,
+            };
+        }
+        if window.len() < 10 {
+            warnings.push(format!(
+                "only {} frames in the calibration window; a second or more is advised",
+                window.len()
+            ));
+        }
+
+        let axis = options.pelvis_forward_axis;
+        let forward_g = means[Segment::Pelvis.index()] * axis.vector();
+        let from_vertical_deg = forward_g.z.clamp(-1.0, 1.0).acos().to_degrees();
+        let from_vertical_deg = from_vertical_deg.min(180.0 - from_vertical_deg);
+        if from_vertical_deg < MIN_FORWARD_FROM_VERTICAL_DEG {
+            return Err(CalibrationError::ForwardAxisVertical {
+                axis,
+                from_vertical_deg,
+            });
+        }
+        if 90.0 - from_vertical_deg > WARN_FORWARD_TILT_DEG {
+            warnings.push(format!(
+                "the pelvis forward axis {axis} is tilted {:.1}° from horizontal; check the declared axis",
+                90.0 - from_vertical_deg
+            ));
+        }
+        let heading = forward_g.y.atan2(forward_g.x);
+        let b0 = body_frame(heading);
+        let offsets = options.reference_pose.segment_offsets();
+        let sensor_to_segment =
+            SEGMENTS.map(|s| means[s.index()].conjugate() * b0 * offsets[s.index()]);
+
+        Ok(Calibration {
+            method: options.method,
+            pelvis_forward_axis: axis,
+            reference_pose: options.reference_pose,
+            heading_rad: heading,
+            sensor_to_segment,
+            quality,
+            window_frames: window.len(),
+            warnings,
+        })
+    }
+}
+
+/// `B0 = q_z(ψ0) ⊗ C`, `C = q_x(+90°)`: segment axes in G for a subject
+/// standing upright and facing heading `ψ0`.
+pub fn body_frame(heading_rad: f64) -> Quat {
+    elementary(Axis::Z, heading_rad) * elementary(Axis::X, FRAC_PI_2)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::kinematics::JointKind;
+
+    #[test]
+    fn forward_axis_parses() {
+        assert_eq!("+z".parse::<ForwardAxis>().unwrap().vector(), Vector3::z());
+        assert_eq!("-X".parse::<ForwardAxis>().unwrap().vector(), -Vector3::x());
+        assert_eq!("y".parse::<ForwardAxis>().unwrap().vector(), Vector3::y());
+        let v = "0, 3, 4".parse::<ForwardAxis>().unwrap().vector();
+        assert!((v - Vector3::new(0.0, 0.6, 0.8)).norm() < 1e-12);
+        for bad in ["", "+w", "0,0,0", "1,2", "a,b,c", "+", "nan,0,1"] {
+            assert!(bad.parse::<ForwardAxis>().is_err(), "{bad}");
+        }
+        assert_eq!(ForwardAxis::plus_z().to_string(), "+z");
+        assert_eq!("-y".parse::<ForwardAxis>().unwrap().to_string(), "-y");
+    }
+
+    #[test]
+    fn body_frame_maps_segment_axes() {
+        let c = body_frame(0.0);
+        assert!((c * Vector3::x() - Vector3::x()).norm() < 1e-12);
+        assert!((c * Vector3::y() - Vector3::z()).norm() < 1e-12);
+        assert!((c * Vector3::z() + Vector3::y()).norm() < 1e-12);
+    }
+
+    #[test]
+    fn reference_pose_chains_down_the_leg() {
+        let mut pose = ReferencePose::default();
+        let knee = Joint::new(crate::kinematics::Side::Right, JointKind::Knee);
+        pose.joints[knee.index()] = [20.0, 0.0, 0.0];
+        let off = pose.segment_offsets();
+        assert_eq!(off[Segment::RightThigh.index()], Quat::identity());
+        // Knee flexion is −α about Z: 20° of flexion is qz(−20°).
+        assert!(
+            off[Segment::RightShank.index()].angle_to(&elementary(Axis::Z, -20f64.to_radians()))
+                < 1e-12
+        );
+        assert!(
+            off[Segment::RightFoot.index()].angle_to(&off[Segment::RightShank.index()]) < 1e-12
+        );
+        assert!(!pose.is_n_pose());
+    }
+}

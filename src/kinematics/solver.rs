@@ -1,0 +1,139 @@
+//! Alignment and joint angles, frame by frame (seed §3.2, eqs. 11–14).
+//!
+//! - Segment orientation: `q_GB,n(t) = q_GS,n(t) ⊗ q_SB,n` (eq. 13).
+//! - In the calibration's level frame L (Z up, X = the subject's forward
+//!   direction at calibration): `q_LB = q_z(−ψ0) ⊗ q_GB`.
+//! - Joint rotation: `Θ = q_GB,parent* ⊗ q_GB,child` (eq. 14, with the
+//!   conjugate the printed equation omits), factored as
+//!   `q_z(α) ⊗ q_x(β) ⊗ q_y(γ)` (the seed's a1b3c2 in ISB axes).
+//! - Clinical angles: `(±α, s·β, s·γ)` in degrees, `s = +1` right and `−1`
+//!   left, `−α` for the knee (see [`clinical_signs`]).
+//!
+//! The solver allocates nothing per frame.
+
+use super::rotation::{Axis, elementary};
+use super::skeleton::{Joint, SEGMENTS};
+use super::{Calibration, Quat, Sequence};
+
+/// One sample of the seven sensors: `q_GS` per segment in
+/// [`SEGMENTS`](super::SEGMENTS) order; `None` is a missing sensor.
+#[derive(Clone, Copy, Debug, PartialEq, Default)]
+pub struct SensorFrame {
+    pub orientations: [Option<Quat>; 7],
+}
+
+/// A joint's clinical angles in degrees: flexion (dorsiflexion at the
+/// ankle), adduction (inversion), internal rotation.
+pub type JointAngles = [f64; 3];
+
+/// The six joints' angles of one frame, in [`Joint::ALL`] order. A joint
+/// whose parent or child sensor is missing is `None`, never zeros.
+#[derive(Clone, Copy, Debug, PartialEq, Default)]
+pub struct FrameAngles {
+    pub joints: [Option<JointAngles>; 6],
+}
+
+impl FrameAngles {
+    pub fn get(&self, joint: Joint) -> Option<JointAngles> {
+        self.joints[joint.index()]
+    }
+}
+
+/// The signs that take the factor angles `(α, β, γ)` to the clinical angles
+/// of a joint and back (each is ±1, so the map is its own inverse).
+pub const fn clinical_signs(joint: Joint) -> [f64; 3] {
+    let s = joint.side.sign();
+    [joint.kind.flexion_sign(), s, s]
+}
+
+/// Clinical angles (degrees) of a joint rotation `Θ`.
+#[inline]
+pub fn clinical_angles(joint: Joint, theta: &Quat) -> JointAngles {
+    let f = Sequence::ZXY.factor(theta);
+    let s = clinical_signs(joint);
+    [
+        (s[0] * f[0]).to_degrees(),
+        (s[1] * f[1]).to_degrees(),
+        (s[2] * f[2]).to_degrees(),
+    ]
+}
+
+/// The joint rotation `Θ = q_z(α) ⊗ q_x(β) ⊗ q_y(γ)` whose clinical angles
+/// (degrees) are `clinical`: the inverse of [`clinical_angles`].
+pub fn joint_rotation(joint: Joint, clinical: JointAngles) -> Quat {
+    let s = clinical_signs(joint);
+    Sequence::ZXY.compose([0, 1, 2].map(|i| (s[i] * clinical[i]).to_radians()))
+}
+
+/// A calibration prepared for per-frame use.
+#[derive(Clone, Debug)]
+pub struct Solver {
+    sensor_to_segment: [Quat; 7],
+    global_to_level: Quat,
+}
+
+impl Solver {
+    pub fn new(calibration: &Calibration) -> Solver {
+        Solver {
+            sensor_to_segment: calibration.sensor_to_segment,
+            global_to_level: elementary(Axis::Z, -calibration.heading_rad),
+        }
+    }
+
+    /// `q_GB` of every segment whose sensor is present.
+    #[inline]
+    pub fn segment_orientations(&self, frame: &SensorFrame) -> [Option<Quat>; 7] {
+        SEGMENTS
+            .map(|s| frame.orientations[s.index()].map(|q| q * self.sensor_to_segment[s.index()]))
+    }
+
+    /// `q_LB`: segment orientations in the calibration's level frame.
+    pub fn level_orientations(&self, frame: &SensorFrame) -> [Option<Quat>; 7] {
+        self.segment_orientations(frame)
+            .map(|q| q.map(|q| self.global_to_level * q))
+    }
+
+    /// The 18 clinical angles of one frame.
+    ///
+    /// ```
+    /// use gaitq::kinematics::*;
+    /// use gaitq::kinematics::rotation::elementary;
+    /// // A subject facing +X in the N-pose, every sensor mounted as its segment
+    /// // (q_GS = B0) except the pelvis, whose +z must point forward.
+    /// let b0 = calibration::body_frame(0.0);
+    /// let pelvis = b0 * elementary(Axis::Y, std::f64::consts::FRAC_PI_2);
+    /// let mut frame = SensorFrame { orientations: [Some(b0); 7] };
+    /// frame.orientations[Segment::Pelvis.index()] = Some(pelvis);
+    /// let cal = Calibration::n_pose(&[frame], &CalibrationOptions::default()).unwrap();
+    /// let solver = Solver::new(&cal);
+    /// // Bend the right knee 30°: the shank turns −30° about the thigh's Z.
+    /// let mut moved = frame;
+    /// let shank = b0 * elementary(Axis::Z, (-30f64).to_radians());
+    /// moved.orientations[Segment::RightShank.index()] = Some(shank);
+    /// moved.orientations[Segment::RightFoot.index()] = Some(shank);
+    /// let angles = solver.joint_angles(&moved);
+    /// let knee = angles.get(Joint::new(Side::Right, JointKind::Knee)).unwrap();
+    /// assert!((knee[0] - 30.0).abs() < 1e-9 && knee[1].abs() < 1e-9);
+    /// let ankle = angles.get(Joint::new(Side::Right, JointKind::Ankle)).unwrap();
+    /// assert!(ankle.iter().all(|a| a.abs() < 1e-9));
+    /// ```
+    #[inline]
+    pub fn joint_angles(&self, frame: &SensorFrame) -> FrameAngles {
+        let segments = self.segment_orientations(frame);
+        let mut out = FrameAngles::default();
+        for joint in Joint::ALL {
+            let parent = segments[joint.parent().index()];
+            let child = segments[joint.child().index()];
+            if let (Some(p), Some(c)) = (parent, child) {
+                out.joints[joint.index()] = Some(clinical_angles(joint, &(p.conjugate() * c)));
+            }
+        }
+        out
+    }
+
+    /// Appends the angles of every frame to `out` (reusing its capacity).
+    pub fn joint_angles_batch(&self, frames: &[SensorFrame], out: &mut Vec<FrameAngles>) {
+        out.reserve(frames.len());
+        out.extend(frames.iter().map(|f| self.joint_angles(f)));
+    }
+}

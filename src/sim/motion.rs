@@ -1,0 +1,237 @@
+//! Clinical angle curves for the simulated exercises. Each starts with the
+//! N-pose (every angle 0) and blends into the motion over one second.
+
+use std::f64::consts::TAU;
+use std::fmt;
+use std::str::FromStr;
+
+/// The exercises the simulator knows.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Motion {
+    /// Level walking, stride 1.1 s (109 steps/min), left half a stride behind.
+    Gait,
+    /// Sitting down and standing up, one repetition every 5 s.
+    SitToStand,
+    /// Stepping onto a stool with the right leg and back, every 4 s.
+    StepUp,
+}
+
+impl Motion {
+    pub const ALL: [Motion; 3] = [Motion::Gait, Motion::SitToStand, Motion::StepUp];
+    pub const GAIT_STRIDE_S: f64 = 1.1;
+
+    pub const fn name(self) -> &'static str {
+        match self {
+            Motion::Gait => "gait",
+            Motion::SitToStand => "sit-to-stand",
+            Motion::StepUp => "step-up",
+        }
+    }
+
+    /// The period of one stride or repetition, seconds.
+    pub const fn period_s(self) -> f64 {
+        match self {
+            Motion::Gait => Self::GAIT_STRIDE_S,
+            Motion::SitToStand => 5.0,
+            Motion::StepUp => 4.0,
+        }
+    }
+
+    /// The pose at time `t` for a recording whose N-pose lasts `npose_s`.
+    pub fn pose(self, t: f64, npose_s: f64) -> Pose {
+        let since = t - npose_s;
+        if since <= 0.0 {
+            return Pose::default();
+        }
+        let w = smoothstep(since);
+        let phase = (since / self.period_s()).fract();
+        let mut pose = match self {
+            Motion::Gait => gait(phase),
+            Motion::SitToStand => sit_to_stand(phase),
+            Motion::StepUp => step_up(phase),
+        };
+        pose.scale(w);
+        pose
+    }
+}
+
+impl fmt::Display for Motion {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.write_str(self.name())
+    }
+}
+
+impl FromStr for Motion {
+    type Err = String;
+    fn from_str(s: &str) -> Result<Self, Self::Err> {
+        Motion::ALL
+            .into_iter()
+            .find(|m| m.name() == s || m.name().replace('-', "_") == s)
+            .ok_or_else(|| format!("unknown motion `{s}` (gait, sit-to-stand, step-up)"))
+    }
+}
+
+/// The body's pose: the pelvis relative to the upright, forward-facing
+/// `B0` (Z, X′, Y″ angles in degrees: anterior tilt, obliquity, rotation)
+/// and the six joints' clinical angles in degrees.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct Pose {
+    pub pelvis: [f64; 3],
+    pub joints: [[f64; 3]; 6],
+}
+
+impl Pose {
+    fn scale(&mut self, w: f64) {
+        for v in self
+            .pelvis
+            .iter_mut()
+            .chain(self.joints.iter_mut().flatten())
+        {
+            *v *= w;
+        }
+    }
+}
+
+fn smoothstep(x: f64) -> f64 {
+    let x = x.clamp(0.0, 1.0);
+    x * x * (3.0 - 2.0 * x)
+}
+
+/// A Gaussian bump on the periodic phase circle.
+fn bump(phase: f64, centre: f64, width: f64) -> f64 {
+    let mut d = (phase - centre).rem_euclid(1.0);
+    if d > 0.5 {
+        d -= 1.0;
+    }
+    (-0.5 * (d / width).powi(2)).exp()
+}
+
+/// A raised-cosine pulse from `a` to `b` (fractions of the cycle), 0 outside.
+fn pulse(phase: f64, a: f64, b: f64) -> f64 {
+    if phase <= a || phase >= b {
+        0.0
+    } else {
+        0.5 * (1.0 - (TAU * (phase - a) / (b - a)).cos())
+    }
+}
+
+// Joint indices in `Joint::ALL` order.
+const LH: usize = 0;
+const RH: usize = 1;
+const LK: usize = 2;
+const RK: usize = 3;
+const LA: usize = 4;
+const RA: usize = 5;
+
+/// One leg's hip, knee and ankle over a stride; phase 0 is initial contact.
+fn gait_leg(p: f64) -> [[f64; 3]; 3] {
+    let c = (TAU * p).cos();
+    let s = (TAU * p).sin();
+    let hip = [10.0 + 20.0 * c, 5.0 * s, 4.0 * (TAU * p + 1.0).sin()];
+    let knee = [
+        5.0 + 13.0 * bump(p, 0.15, 0.07) + 55.0 * bump(p, 0.72, 0.11),
+        2.0 * s,
+        5.0 * (TAU * p - 0.5).sin(),
+    ];
+    let ankle = [
+        8.0 * bump(p, 0.45, 0.12) - 18.0 * bump(p, 0.63, 0.05),
+        4.0 * (TAU * p + 0.3).sin(),
+        3.0 * (TAU * p - 1.0).sin(),
+    ];
+    [hip, knee, ankle]
+}
+
+fn gait(phase: f64) -> Pose {
+    let right = gait_leg(phase);
+    let left = gait_leg((phase + 0.5).fract());
+    Pose {
+        pelvis: [
+            2.0 * (2.0 * TAU * phase).sin(),
+            4.0 * (TAU * phase).sin(),
+            5.0 * (TAU * phase).sin(),
+        ],
+        joints: [left[0], right[0], left[1], right[1], left[2], right[2]],
+    }
+}
+
+fn sit_to_stand(phase: f64) -> Pose {
+    let s = pulse(phase, 0.1, 0.9);
+    let mut joints = [[0.0; 3]; 6];
+    for (hip, knee, ankle, side) in [(LH, LK, LA, -1.0), (RH, RK, RA, 1.0)] {
+        joints[hip] = [90.0 * s, (3.0 + side) * s, 4.0 * s];
+        joints[knee] = [95.0 * s, 2.0 * s, (5.0 - side) * s];
+        joints[ankle] = [15.0 * s, 3.0 * s, 2.0 * s];
+    }
+    Pose {
+        pelvis: [20.0 * s, 0.0, 2.0 * s],
+        joints,
+    }
+}
+
+fn step_up(phase: f64) -> Pose {
+    let lead = pulse(phase, 0.05, 0.55);
+    let trail = pulse(phase, 0.35, 0.85);
+    let mut joints = [[0.0; 3]; 6];
+    joints[RH] = [65.0 * lead, 4.0 * lead, 5.0 * lead];
+    joints[RK] = [85.0 * lead, 3.0 * lead, 6.0 * lead];
+    joints[RA] = [15.0 * lead - 10.0 * trail, 4.0 * lead, 3.0 * lead];
+    joints[LH] = [40.0 * trail, -3.0 * trail, 3.0 * trail];
+    joints[LK] = [60.0 * trail, 2.0 * trail, 4.0 * trail];
+    joints[LA] = [12.0 * trail - 8.0 * lead, 3.0 * trail, 2.0 * trail];
+    Pose {
+        pelvis: [8.0 * lead, 5.0 * (lead - trail), 6.0 * (lead - trail)],
+        joints,
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn npose_is_zero_and_motion_is_smooth() {
+        for m in Motion::ALL {
+            assert_eq!(m.pose(1.0, 2.0), Pose::default());
+            let mut prev = m.pose(2.0, 2.0);
+            for i in 1..600 {
+                let p = m.pose(2.0 + i as f64 / 100.0, 2.0);
+                for j in 0..6 {
+                    for k in 0..3 {
+                        assert!(
+                            (p.joints[j][k] - prev.joints[j][k]).abs() < 3.5,
+                            "{m} {i} {j} {k}"
+                        );
+                    }
+                }
+                prev = p;
+            }
+        }
+    }
+
+    #[test]
+    fn gait_has_clinical_ranges() {
+        let knee: Vec<f64> = (0..1000)
+            .map(|i| gait(i as f64 / 1000.0).joints[RK][0])
+            .collect();
+        let max = knee.iter().cloned().fold(f64::MIN, f64::max);
+        assert!((55.0..70.0).contains(&max), "{max}");
+        let hip: Vec<f64> = (0..1000)
+            .map(|i| gait(i as f64 / 1000.0).joints[RH][0])
+            .collect();
+        let range = hip.iter().cloned().fold(f64::MIN, f64::max)
+            - hip.iter().cloned().fold(f64::MAX, f64::min);
+        assert!((35.0..45.0).contains(&range), "{range}");
+    }
+
+    #[test]
+    fn names_parse() {
+        for m in Motion::ALL {
+            assert_eq!(m.name().parse::<Motion>().unwrap(), m);
+        }
+        assert_eq!(
+            "sit_to_stand".parse::<Motion>().unwrap(),
+            Motion::SitToStand
+        );
+        assert!("run".parse::<Motion>().is_err());
+    }
+}
