@@ -5,6 +5,8 @@
 //! - [`kinematics`]: the pure math core (no I/O, no async).
 //! - [`formats`]: recording and angle files in and out.
 //! - [`sim`]: synthetic recordings with known angles, and the goniometer experiment.
+pub mod cli;
 pub mod formats;
 pub mod kinematics;
+pub mod pipeline;
 pub mod sim;

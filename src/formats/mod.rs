@@ -102,3 +102,23 @@ pub(crate) fn write_number(out: &mut String, value: f64, decimals: usize) {
     use std::fmt::Write;
     let _ = write!(out, "{value:.decimals$}");
 }
+
+/// Opens a file for one of the readers, naming it in the error.
+pub(crate) fn open(path: &std::path::Path) -> Result<std::io::BufReader<std::fs::File>, ReadError> {
+    std::fs::File::open(path)
+        .map(std::io::BufReader::new)
+        .map_err(|source| ReadError::Io {
+            source_name: path.display().to_string(),
+            source,
+        })
+}
+
+/// Reads a recording from a file, choosing the format from the path.
+pub fn read_recording(path: &std::path::Path) -> Result<Recording, ReadError> {
+    recording_csv::read(open(path)?, &path.display().to_string())
+}
+
+/// Reads an angles CSV file.
+pub fn read_angles(path: &std::path::Path) -> Result<angles_csv::AngleSeries, ReadError> {
+    angles_csv::read(open(path)?, &path.display().to_string())
+}

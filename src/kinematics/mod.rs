@@ -25,6 +25,7 @@ pub mod metrics;
 pub mod rotation;
 pub mod skeleton;
 pub mod solver;
+pub mod stats;
 
 pub use calibration::{
     Calibration, CalibrationError, CalibrationMethod, CalibrationOptions, ForwardAxis,

@@ -1,0 +1,46 @@
+//! The command line: argument parsing and the offline tools. Each command
+//! is a thin shell over the library; errors go to stderr with exit code 1.
+
+mod offline;
+
+use clap::{Parser, Subcommand};
+use std::process::ExitCode;
+
+#[derive(Debug, Parser)]
+#[command(
+    name = "gaitq",
+    version,
+    about = "IMU-to-body alignment and ISB joint angles from seven IMUs"
+)]
+pub struct Cli {
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Debug, Subcommand)]
+enum Command {
+    /// Calibrate a recording on its still window and write every frame's angles.
+    Angles(offline::AnglesArgs),
+    /// Write a synthetic seven-IMU recording and its ground-truth angles.
+    Simulate(offline::SimulateArgs),
+    /// Reproduce the seed's validation in simulation.
+    #[command(subcommand)]
+    Validate(offline::ValidateCommand),
+}
+
+/// Parses the arguments and runs the command.
+pub fn main() -> ExitCode {
+    let cli = Cli::parse();
+    let result = match cli.command {
+        Command::Angles(args) => offline::angles(args),
+        Command::Simulate(args) => offline::simulate(args),
+        Command::Validate(cmd) => offline::validate(cmd),
+    };
+    match result {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("gaitq: error: {e:#}");
+            ExitCode::FAILURE
+        }
+    }
+}

@@ -1,0 +1,198 @@
+//! The `gaitq` binary on the shared fixtures (copied into tests/data).
+
+use crate::support::data;
+use gaitq::formats::{angles_csv::AngleSeries, read_angles};
+use gaitq::kinematics::{AngleKind, Joint};
+use std::path::{Path, PathBuf};
+use std::process::{Command, Output};
+
+fn gaitq(args: &[&str]) -> Output {
+    Command::new(env!("CARGO_BIN_EXE_gaitq"))
+        .args(args)
+        .output()
+        .expect("run gaitq")
+}
+
+fn tmp(name: &str) -> PathBuf {
+    let dir = std::env::temp_dir().join(format!("gaitq-it-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    dir.join(name)
+}
+
+fn angles_of(input: &Path, out: &Path) -> (AngleSeries, String) {
+    let o = gaitq(&[
+        "angles",
+        input.to_str().unwrap(),
+        "-o",
+        out.to_str().unwrap(),
+        "--npose-seconds",
+        "2",
+    ]);
+    let stderr = String::from_utf8_lossy(&o.stderr).into_owned();
+    assert!(o.status.success(), "{stderr}");
+    (read_angles(out).unwrap(), stderr)
+}
+
+#[test]
+fn noise_free_fixture_matches_its_truth_within_a_micro_degree() {
+    let (got, stderr) = angles_of(&data("synthetic/gait_noisefree.csv"), &tmp("noisefree.csv"));
+    let truth = read_angles(&data("synthetic/gait_noisefree_truth.csv")).unwrap();
+    assert_eq!(got.len(), 720);
+    assert_eq!(got.len(), truth.len());
+    let mut worst: f64 = 0.0;
+    for (n, (a, b)) in got.frames.iter().zip(&truth.frames).enumerate() {
+        assert!((got.times[n] - truth.times[n]).abs() < 1e-9);
+        for j in 0..6 {
+            let (a, b) = (a.joints[j].unwrap(), b.joints[j].unwrap());
+            for k in 0..3 {
+                let d = (a[k] - b[k]).abs();
+                assert!(
+                    d <= 1e-6,
+                    "frame {n}, {}: {} vs {}",
+                    Joint::ALL[j].angle_column(AngleKind::ALL[k]),
+                    a[k],
+                    b[k]
+                );
+                worst = worst.max(d);
+            }
+        }
+    }
+    assert!(
+        worst > 0.0,
+        "the truth file is rounded to 6 decimals, so some difference is expected"
+    );
+    assert!(
+        stderr.contains("calibration: n_pose on 120 frames"),
+        "{stderr}"
+    );
+    assert!(stderr.contains("right_knee_flexion"), "{stderr}");
+}
+
+#[test]
+fn noisy_fixture_is_within_0_6_degrees_rmse_on_every_angle() {
+    let (got, _) = angles_of(&data("synthetic/gait_noise05.csv"), &tmp("noise05.csv"));
+    let truth = read_angles(&data("synthetic/gait_noise05_truth.csv")).unwrap();
+    for j in Joint::ALL {
+        for k in AngleKind::ALL {
+            let a: Vec<f64> = got.column(j, k).into_iter().map(Option::unwrap).collect();
+            let b: Vec<f64> = truth.column(j, k).into_iter().map(Option::unwrap).collect();
+            let e = gaitq::kinematics::metrics::rmse(&b, &a).unwrap();
+            assert!(e < 0.6, "{}: {e}", j.angle_column(k));
+            assert!(e > 0.05, "noise should show: {}: {e}", j.angle_column(k));
+        }
+    }
+}
+
+#[test]
+fn a_bad_row_is_reported_with_line_and_column() {
+    let text = std::fs::read_to_string(data("synthetic/gait_noisefree.csv")).unwrap();
+    let mut lines: Vec<String> = text.lines().map(str::to_owned).collect();
+    let mut cells: Vec<String> = lines[5].split(',').map(str::to_owned).collect();
+    cells[6] = "oops".into();
+    lines[5] = cells.join(",");
+    let bad = tmp("bad.csv");
+    std::fs::write(&bad, lines.join("\n")).unwrap();
+    let o = gaitq(&[
+        "angles",
+        bad.to_str().unwrap(),
+        "-o",
+        tmp("bad-out.csv").to_str().unwrap(),
+    ]);
+    assert_eq!(o.status.code(), Some(1));
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(
+        err.contains("bad.csv:6, column `left_thigh_x`: `oops` is not a number"),
+        "{err}"
+    );
+}
+
+#[test]
+fn a_sensor_that_moves_fails_the_calibration_naming_it() {
+    // Calibrating over the first 4 s takes in 2 s of walking.
+    let o = gaitq(&[
+        "angles",
+        data("synthetic/gait_noisefree.csv").to_str().unwrap(),
+        "-o",
+        tmp("moved.csv").to_str().unwrap(),
+        "--npose-seconds",
+        "4",
+    ]);
+    assert_eq!(o.status.code(), Some(1));
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(
+        err.contains("moved") && err.contains("more than the stillness limit of 3°"),
+        "{err}"
+    );
+}
+
+#[test]
+fn simulate_then_angles_reproduces_the_truth() {
+    let (rec, truth) = (tmp("sim.csv"), tmp("sim-truth.csv"));
+    let o = gaitq(&[
+        "simulate",
+        "--motion",
+        "sit-to-stand",
+        "--duration",
+        "7",
+        "--rate",
+        "100",
+        "--seed",
+        "5",
+        "--heading-deg",
+        "-170",
+        "--turn-deg-per-s",
+        "-20",
+        "-o",
+        rec.to_str().unwrap(),
+        "--truth",
+        truth.to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let (got, _) = angles_of(&rec, &tmp("sim-angles.csv"));
+    let truth = read_angles(&truth).unwrap();
+    assert_eq!(got.len(), 700);
+    assert!(crate::support::max_series_diff(&got, &truth) < 1e-5);
+}
+
+#[test]
+fn validate_goniometer_beats_the_seed_and_manual_alignment() {
+    let o = gaitq(&["validate", "goniometer"]);
+    assert!(o.status.success());
+    let out = String::from_utf8_lossy(&o.stdout);
+    assert!(out.contains("0.5° standard deviation per axis"), "{out}");
+    let row = out
+        .lines()
+        .find(|l| l.trim_start().starts_with("this run"))
+        .unwrap();
+    let v: Vec<f64> = row
+        .split_whitespace()
+        .skip(2)
+        .map(|x| x.parse().unwrap())
+        .collect();
+    assert_eq!(v.len(), 4);
+    assert!(v[2] < 1.12 && v[3] < 2.28, "{row}");
+    assert!(v[2] < v[0] && v[3] < v[1], "{row}");
+}
+
+#[test]
+fn validate_synthetic_reports_every_angle() {
+    let o = gaitq(&["validate", "synthetic", "--noise-deg", "0"]);
+    assert!(o.status.success());
+    let out = String::from_utf8_lossy(&o.stdout);
+    let rows: Vec<&str> = out
+        .lines()
+        .filter(|l| {
+            l.contains("_flexion")
+                || l.contains("_adduction")
+                || l.contains("_rotation")
+                || l.contains("dorsiflexion")
+                || l.contains("inversion")
+        })
+        .collect();
+    assert_eq!(rows.len(), 18, "{out}");
+    for r in rows {
+        for v in r.split_whitespace().skip(1) {
+            assert!(v.parse::<f64>().unwrap() < 1e-6, "{r}");
+        }
+    }
+}

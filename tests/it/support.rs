@@ -1,0 +1,51 @@
+//! Helpers shared by the integration tests.
+
+use gaitq::formats::Recording;
+use gaitq::formats::angles_csv::AngleSeries;
+use gaitq::kinematics::{CalibrationOptions, FrameAngles};
+use gaitq::pipeline::{Window, solve_recording};
+use std::path::PathBuf;
+
+pub fn data(path: &str) -> PathBuf {
+    PathBuf::from(env!("CARGO_MANIFEST_DIR"))
+        .join("tests/data")
+        .join(path)
+}
+
+/// Angles of a recording calibrated on its first two seconds.
+pub fn solve(rec: &Recording) -> AngleSeries {
+    solve_recording(
+        rec,
+        Window::FirstSeconds(2.0),
+        &CalibrationOptions::default(),
+    )
+    .expect("calibration")
+    .1
+}
+
+/// The largest absolute difference between two frames' angles; panics if
+/// one has a joint the other lacks.
+pub fn max_diff(a: &FrameAngles, b: &FrameAngles) -> f64 {
+    let mut worst: f64 = 0.0;
+    for (x, y) in a.joints.iter().zip(&b.joints) {
+        match (x, y) {
+            (Some(x), Some(y)) => {
+                for k in 0..3 {
+                    worst = worst.max((x[k] - y[k]).abs());
+                }
+            }
+            (None, None) => {}
+            _ => panic!("joint presence differs: {a:?} vs {b:?}"),
+        }
+    }
+    worst
+}
+
+pub fn max_series_diff(a: &AngleSeries, b: &AngleSeries) -> f64 {
+    assert_eq!(a.len(), b.len());
+    a.frames
+        .iter()
+        .zip(&b.frames)
+        .map(|(x, y)| max_diff(x, y))
+        .fold(0.0, f64::max)
+}
