@@ -103,14 +103,14 @@ pub fn read(reader: impl BufRead, source_name: &str) -> Result<Recording, ReadEr
                 "time must be a finite number".into(),
             )
         })?;
-        if let Some(&prev) = rec.times.last() {
-            if t <= prev {
-                return Err(fmt_err(
-                    line_no,
-                    Some("time_s"),
-                    format!("time {t} does not increase (previous {prev})"),
-                ));
-            }
+        if let Some(&prev) = rec.times.last()
+            && t <= prev
+        {
+            return Err(fmt_err(
+                line_no,
+                Some("time_s"),
+                format!("time {t} does not increase (previous {prev})"),
+            ));
         }
         let mut frame = SensorFrame::default();
         for s in SEGMENTS {
@@ -214,7 +214,7 @@ mod tests {
     fn columns_may_come_in_any_order() {
         let mut h = header();
         h.reverse();
-        let mut cells = vec!["0", "0", "0", "1"].repeat(7);
+        let mut cells = ["0", "0", "0", "1"].repeat(7);
         cells.push("0.5");
         let text = format!("{}\n{}\n", h.join(","), cells.join(","));
         let rec = parse(&text).unwrap();

@@ -103,10 +103,8 @@ impl FromStr for ForwardAxis {
         if let Some(rest) = t.strip_prefix('+') {
             return signed(1.0, rest).ok_or_else(bad);
         }
-        if let Some(rest) = t.strip_prefix('-') {
-            if let Some(a) = signed(-1.0, rest) {
-                return Ok(a);
-            }
+        if let Some(a) = t.strip_prefix('-').and_then(|rest| signed(-1.0, rest)) {
+            return Ok(a);
         }
         if let Some(a) = signed(1.0, &t) {
             return Ok(a);

@@ -231,6 +231,24 @@ impl Sequence {
     }
 }
 
+/// [`Sequence::ZXY`]`.factor`, the joint-angle sequence, from the rotation
+/// matrix of `q` directly: two `atan2` and one `asin` instead of three
+/// `atan2` and two square roots. `R = R_z(α) R_x(β) R_y(γ)` has
+/// `R₂₁ = sin β`, `R₀₁ = −sin α cos β`, `R₁₁ = cos α cos β`,
+/// `R₂₀ = −cos β sin γ`, `R₂₂ = cos β cos γ`. Near gimbal lock
+/// (|sin β| > 0.9, where `asin` loses digits) it defers to the general method.
+#[inline]
+pub fn factor_zxy(q: &Quat) -> [f64; 3] {
+    let (w, x, y, z) = (q.w, q.i, q.j, q.k);
+    let sin_b = 2.0 * (w * x + y * z);
+    if sin_b.abs() > 0.9 {
+        return Sequence::ZXY.factor(q);
+    }
+    let alpha = (2.0 * (w * z - x * y)).atan2(1.0 - 2.0 * (x * x + z * z));
+    let gamma = (2.0 * (w * y - x * z)).atan2(1.0 - 2.0 * (x * x + y * y));
+    [alpha, sin_b.asin(), gamma]
+}
+
 /// The seed's own factorization of `q = a³ ⊗ b² ⊗ c¹` (Z-Y-X), eqs. 6–8 as
 /// METHOD.md corrects them: `φ` from eq. 6 with the signs fixed, then
 /// `p = q ⊗ (c¹)*`, `θ` and `ψ` from the half-angle ratios of `p`, with the
@@ -354,6 +372,18 @@ mod tests {
             let y = seq.factor(&neg);
             for n in 0..3 {
                 prop_assert!((wrap(x[n] - y[n])).abs() < 1e-9);
+            }
+        }
+
+        /// The fast joint-angle path agrees with the general method on any
+        /// rotation, the sign of q included.
+        #[test]
+        fn fast_zxy_agrees_with_the_general_method(w in -1f64..1.0, x in -1f64..1.0, y in -1f64..1.0, z in -1f64..1.0) {
+            prop_assume!(w * w + x * x + y * y + z * z > 1e-3);
+            let q = Quat::new_normalize(Quaternion::new(w, x, y, z));
+            let (fast, general) = (factor_zxy(&q), Sequence::ZXY.factor(&q));
+            for n in 0..3 {
+                prop_assert!(wrap(fast[n] - general[n]).abs() < 1e-9, "{fast:?} vs {general:?}");
             }
         }
 

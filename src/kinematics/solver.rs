@@ -11,7 +11,7 @@
 //!
 //! The solver allocates nothing per frame.
 
-use super::rotation::{Axis, elementary};
+use super::rotation::{Axis, elementary, factor_zxy};
 use super::skeleton::{Joint, SEGMENTS};
 use super::{Calibration, Quat, Sequence};
 
@@ -49,7 +49,7 @@ pub const fn clinical_signs(joint: Joint) -> [f64; 3] {
 /// Clinical angles (degrees) of a joint rotation `Θ`.
 #[inline]
 pub fn clinical_angles(joint: Joint, theta: &Quat) -> JointAngles {
-    let f = Sequence::ZXY.factor(theta);
+    let f = factor_zxy(theta);
     let s = clinical_signs(joint);
     [
         (s[0] * f[0]).to_degrees(),

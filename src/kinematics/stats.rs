@@ -44,10 +44,10 @@ impl AngleStats {
         for (j, angles) in frame.joints.iter().enumerate() {
             if let Some(a) = angles {
                 self.count[j] += 1;
-                for k in 0..3 {
-                    self.min[j][k] = self.min[j][k].min(a[k]);
-                    self.max[j][k] = self.max[j][k].max(a[k]);
-                    self.sum[j][k] += a[k];
+                for (k, &v) in a.iter().enumerate() {
+                    self.min[j][k] = self.min[j][k].min(v);
+                    self.max[j][k] = self.max[j][k].max(v);
+                    self.sum[j][k] += v;
                 }
             }
         }
