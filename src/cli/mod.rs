@@ -2,6 +2,7 @@
 //! is a thin shell over the library; errors go to stderr with exit code 1.
 
 mod offline;
+mod server;
 
 use clap::{Parser, Subcommand};
 use std::process::ExitCode;
@@ -23,6 +24,10 @@ enum Command {
     Angles(offline::AnglesArgs),
     /// Write a synthetic seven-IMU recording and its ground-truth angles.
     Simulate(offline::SimulateArgs),
+    /// Run the gRPC service (migrates the database first).
+    Serve(server::ServeArgs),
+    /// Run the database migrations and exit.
+    Migrate(server::DatabaseArgs),
     /// Reproduce the seed's validation in simulation.
     #[command(subcommand)]
     Validate(offline::ValidateCommand),
@@ -35,6 +40,8 @@ pub fn main() -> ExitCode {
         Command::Angles(args) => offline::angles(args),
         Command::Simulate(args) => offline::simulate(args),
         Command::Validate(cmd) => offline::validate(cmd),
+        Command::Serve(args) => server::serve(args),
+        Command::Migrate(args) => server::migrate(args),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

@@ -31,6 +31,11 @@ impl CalibrationMethod {
             CalibrationMethod::NPose => "n_pose",
         }
     }
+
+    /// The method named `name` (as [`CalibrationMethod::name`] spells it).
+    pub fn parse(name: &str) -> Option<CalibrationMethod> {
+        [CalibrationMethod::NPose].into_iter().find(|m| m.name() == name)
+    }
 }
 
 /// The pelvis sensor's axis that points where the subject faces, in sensor

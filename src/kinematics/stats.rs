@@ -53,6 +53,17 @@ impl AngleStats {
         }
     }
 
+    /// The raw accumulators of joint `j`: count, min, max, sum per angle
+    /// (for storing a running session and resuming it exactly).
+    pub fn joint_parts(&self, j: usize) -> (u64, [f64; 3], [f64; 3], [f64; 3]) {
+        (self.count[j], self.min[j], self.max[j], self.sum[j])
+    }
+
+    /// Rebuilds joint `j`'s accumulators from [`AngleStats::joint_parts`].
+    pub fn set_joint_parts(&mut self, j: usize, parts: (u64, [f64; 3], [f64; 3], [f64; 3])) {
+        (self.count[j], self.min[j], self.max[j], self.sum[j]) = parts;
+    }
+
     /// The summary of joint `j` (in `Joint::ALL` order), angle `k`, or
     /// `None` if the joint was never computed.
     pub fn get(&self, j: usize, k: usize) -> Option<AngleSummary> {

@@ -1,0 +1,15 @@
+//! Compiles the protobuf API with protox (pure Rust; no protoc needed) and
+//! keeps the descriptor set for gRPC server reflection.
+
+use protox::prost::Message;
+use std::path::PathBuf;
+
+fn main() -> Result<(), Box<dyn std::error::Error>> {
+    let proto = "proto/gaitq/v1/gaitq.proto";
+    println!("cargo:rerun-if-changed={proto}");
+    let fds = protox::compile([proto], ["proto"])?;
+    let out = PathBuf::from(std::env::var("OUT_DIR")?);
+    std::fs::write(out.join("gaitq_descriptor.bin"), fds.encode_to_vec())?;
+    tonic_prost_build::configure().compile_fds(fds)?;
+    Ok(())
+}

@@ -1,0 +1,194 @@
+//! Wire types to domain types and back.
+
+use super::error::ServiceError;
+use super::pb;
+use crate::clock::rfc3339;
+use crate::kinematics::calibration::ReferencePose;
+use crate::kinematics::{AngleKind, FrameAngles, Joint, JointAngles, Quat, SEGMENTS};
+use crate::session::{RawFrame, SessionState};
+use crate::storage::{SessionRecord, SessionStatus, StoredCalibration};
+
+fn components(q: &Option<pb::Quaternion>) -> Option<[f64; 4]> {
+    q.as_ref()
+        .map(|q| [f64::from(q.w), f64::from(q.x), f64::from(q.y), f64::from(q.z)])
+}
+
+impl From<&pb::ImuFrame> for RawFrame {
+    fn from(f: &pb::ImuFrame) -> RawFrame {
+        RawFrame {
+            seq: f.seq,
+            timestamp_us: f.timestamp_us,
+            quaternions: [
+                components(&f.pelvis),
+                components(&f.left_thigh),
+                components(&f.right_thigh),
+                components(&f.left_shank),
+                components(&f.right_shank),
+                components(&f.left_foot),
+                components(&f.right_foot),
+            ],
+        }
+    }
+}
+
+pub fn quaternion(q: &Quat) -> pb::Quaternion {
+    pb::Quaternion {
+        w: q.w as f32,
+        x: q.i as f32,
+        y: q.j as f32,
+        z: q.k as f32,
+    }
+}
+
+fn joint_angles(a: &JointAngles) -> pb::JointAngles {
+    pb::JointAngles {
+        flexion: a[0],
+        adduction: a[1],
+        internal_rotation: a[2],
+    }
+}
+
+pub fn angle_frame(raw: &RawFrame, a: &FrameAngles) -> pb::AngleFrame {
+    let j = |i: usize| a.joints[i].as_ref().map(joint_angles);
+    pb::AngleFrame {
+        seq: raw.seq,
+        timestamp_us: raw.timestamp_us,
+        left_hip: j(0),
+        right_hip: j(1),
+        left_knee: j(2),
+        right_knee: j(3),
+        left_ankle: j(4),
+        right_ankle: j(5),
+    }
+}
+
+pub fn aligned_frame(raw: &RawFrame, q: &[Option<Quat>; 7]) -> pb::AlignedFrame {
+    let s = |i: usize| q[i].as_ref().map(quaternion);
+    pb::AlignedFrame {
+        seq: raw.seq,
+        timestamp_us: raw.timestamp_us,
+        pelvis: s(0),
+        left_thigh: s(1),
+        right_thigh: s(2),
+        left_shank: s(3),
+        right_shank: s(4),
+        left_foot: s(5),
+        right_foot: s(6),
+    }
+}
+
+/// The declared reference pose; every angle must be finite.
+pub fn reference_pose(p: &pb::ReferencePose) -> Result<ReferencePose, ServiceError> {
+    let joints = [
+        &p.left_hip,
+        &p.right_hip,
+        &p.left_knee,
+        &p.right_knee,
+        &p.left_ankle,
+        &p.right_ankle,
+    ];
+    let mut pose = ReferencePose::default();
+    for (j, a) in Joint::ALL.into_iter().zip(joints) {
+        if let Some(a) = a {
+            let v = [a.flexion, a.adduction, a.internal_rotation];
+            if let Some(bad) = v.iter().find(|x| !(x.is_finite() && x.abs() <= 180.0)) {
+                return Err(ServiceError::invalid(
+                    format!("start.reference_pose.{j}"),
+                    format!("{bad} is not an angle within ±180°"),
+                ));
+            }
+            pose.joints[j.index()] = v;
+        }
+    }
+    Ok(pose)
+}
+
+fn pose_to_pb(p: &ReferencePose) -> pb::ReferencePose {
+    let j = |i: usize| Some(joint_angles(&p.joints[i]));
+    pb::ReferencePose {
+        left_hip: j(0),
+        right_hip: j(1),
+        left_knee: j(2),
+        right_knee: j(3),
+        left_ankle: j(4),
+        right_ankle: j(5),
+    }
+}
+
+pub fn calibration(c: &StoredCalibration) -> pb::Calibration {
+    let cal = &c.calibration;
+    pb::Calibration {
+        calibration_id: c.calibration_id.clone(),
+        patient_id: c.patient_id.clone(),
+        version: c.version as u32,
+        created_at: rfc3339(c.created_at_us),
+        method: match cal.method {
+            crate::kinematics::CalibrationMethod::NPose => pb::CalibrationMethod::NPose as i32,
+        },
+        sensor_to_segment: SEGMENTS
+            .iter()
+            .map(|s| pb::SegmentRotation {
+                segment: s.name().to_owned(),
+                q_sb: Some(quaternion(&cal.sensor_to_segment[s.index()])),
+            })
+            .collect(),
+        heading_deg: cal.heading_rad.to_degrees(),
+        quality: SEGMENTS
+            .iter()
+            .map(|s| pb::SensorQuality {
+                segment: s.name().to_owned(),
+                stillness_deg: cal.quality[s.index()].stillness_deg,
+                samples: cal.quality[s.index()].samples as u32,
+            })
+            .collect(),
+        warnings: cal.warnings.clone(),
+        pelvis_forward_axis: cal.pelvis_forward_axis.to_string(),
+        stillness_limit_deg: c.stillness_limit_deg,
+        reference_pose: Some(pose_to_pb(&cal.reference_pose)),
+        window_frames: cal.window_frames as u32,
+        frames_rejected: c.frames_rejected,
+    }
+}
+
+fn status(s: SessionStatus) -> pb::SessionStatus {
+    match s {
+        SessionStatus::Open => pb::SessionStatus::Open,
+        SessionStatus::Completed => pb::SessionStatus::Completed,
+        SessionStatus::Interrupted => pb::SessionStatus::Interrupted,
+    }
+}
+
+fn angle_summaries(state: &SessionState) -> Vec<pb::AngleSummary> {
+    let mut out = Vec::with_capacity(18);
+    for j in Joint::ALL {
+        for k in AngleKind::ALL {
+            if let Some(s) = state.stats.get(j.index(), k.index()) {
+                out.push(pb::AngleSummary {
+                    angle: j.angle_column(k),
+                    min: s.min,
+                    max: s.max,
+                    mean: s.mean,
+                    range_of_motion: s.range(),
+                });
+            }
+        }
+    }
+    out
+}
+
+pub fn session_summary(s: &SessionRecord) -> pb::SessionSummary {
+    pb::SessionSummary {
+        session_id: s.session_id.clone(),
+        patient_id: s.patient_id.clone(),
+        calibration_id: s.calibration_id.clone(),
+        status: status(s.status) as i32,
+        frames_accepted: s.state.accepted,
+        frames_rejected: s.state.rejected,
+        frames_duplicate: s.state.duplicate,
+        duration_s: s.state.duration_s(),
+        angles: angle_summaries(&s.state),
+        label: s.label.clone(),
+        started_at: rfc3339(s.started_at_us),
+        ended_at: s.ended_at_us.map(rfc3339).unwrap_or_default(),
+    }
+}

@@ -1,0 +1,210 @@
+//! The rules a frame stream follows, independent of the wire: sequence
+//! numbers (duplicates dropped, lower ones rejected), quaternion validation,
+//! and the running summary of a joint-angle session. Pure: no I/O.
+
+use crate::kinematics::rotation::unit_quaternion;
+use crate::kinematics::stats::AngleStats;
+use crate::kinematics::{FrameAngles, SEGMENTS, SensorFrame, Solver};
+
+/// A frame as it arrives: sequence number, time stamp and, per segment in
+/// [`SEGMENTS`] order, the four components of `q_GS` (`None`: no sensor).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct RawFrame {
+    pub seq: u64,
+    pub timestamp_us: i64,
+    pub quaternions: [Option<[f64; 4]>; 7],
+}
+
+/// The sequence numbers accepted so far, as sorted, disjoint inclusive
+/// ranges (a gap-free stream is one range).
+#[derive(Clone, Debug, Default, PartialEq, Eq)]
+pub struct SeqSet {
+    ranges: Vec<(u64, u64)>,
+}
+
+impl SeqSet {
+    pub fn from_ranges(mut ranges: Vec<(u64, u64)>) -> SeqSet {
+        ranges.sort_unstable();
+        SeqSet { ranges }
+    }
+
+    pub fn ranges(&self) -> &[(u64, u64)] {
+        &self.ranges
+    }
+
+    pub fn last(&self) -> Option<u64> {
+        self.ranges.last().map(|r| r.1)
+    }
+
+    pub fn contains(&self, seq: u64) -> bool {
+        let i = self.ranges.partition_point(|r| r.1 < seq);
+        self.ranges.get(i).is_some_and(|r| r.0 <= seq)
+    }
+
+    /// Adds a number above every one held.
+    fn push(&mut self, seq: u64) {
+        match self.ranges.last_mut() {
+            Some(r) if r.1 + 1 == seq => r.1 = seq,
+            _ => self.ranges.push((seq, seq)),
+        }
+    }
+}
+
+/// What becomes of one frame.
+#[derive(Clone, Debug, PartialEq)]
+pub enum Admission {
+    Accept(SensorFrame),
+    /// Its `seq` was accepted before (a resend): dropped, counted.
+    Duplicate,
+    /// Not usable; the reason names the problem.
+    Reject(String),
+}
+
+/// The per-stream frame rules.
+#[derive(Clone, Debug, Default)]
+pub struct FrameGate {
+    seen: SeqSet,
+}
+
+impl FrameGate {
+    pub fn resume(seen: SeqSet) -> FrameGate {
+        FrameGate { seen }
+    }
+
+    pub fn seen(&self) -> &SeqSet {
+        &self.seen
+    }
+
+    pub fn admit(&mut self, raw: &RawFrame) -> Admission {
+        if self.seen.contains(raw.seq) {
+            return Admission::Duplicate;
+        }
+        if let Some(last) = self.seen.last()
+            && raw.seq < last
+        {
+            return Admission::Reject(format!(
+                "seq {} is lower than the last accepted seq {last}",
+                raw.seq
+            ));
+        }
+        let mut frame = SensorFrame::default();
+        for seg in SEGMENTS {
+            if let Some([w, x, y, z]) = raw.quaternions[seg.index()] {
+                match unit_quaternion(w, x, y, z) {
+                    Ok(q) => frame.orientations[seg.index()] = Some(q),
+                    Err(e) => return Admission::Reject(format!("{}: {e}", seg.name())),
+                }
+            }
+        }
+        self.seen.push(raw.seq);
+        Admission::Accept(frame)
+    }
+}
+
+/// The counts and statistics of a joint-angle session: everything its
+/// summary says, and everything needed to resume it.
+#[derive(Clone, Debug, Default)]
+pub struct SessionState {
+    pub gate: FrameGate,
+    pub accepted: u64,
+    pub rejected: u64,
+    pub duplicate: u64,
+    pub first_timestamp_us: Option<i64>,
+    pub last_timestamp_us: Option<i64>,
+    pub stats: AngleStats,
+}
+
+/// One frame's result in a session.
+#[derive(Clone, Debug, PartialEq)]
+pub enum FrameOutcome {
+    Angles(FrameAngles),
+    Duplicate,
+    Rejected(String),
+}
+
+impl SessionState {
+    pub fn ingest(&mut self, solver: &Solver, raw: &RawFrame) -> FrameOutcome {
+        match self.gate.admit(raw) {
+            Admission::Accept(frame) => {
+                let angles = solver.joint_angles(&frame);
+                self.accepted += 1;
+                self.stats.push(&angles);
+                let t = raw.timestamp_us;
+                self.first_timestamp_us = Some(self.first_timestamp_us.map_or(t, |f| f.min(t)));
+                self.last_timestamp_us = Some(self.last_timestamp_us.map_or(t, |l| l.max(t)));
+                FrameOutcome::Angles(angles)
+            }
+            Admission::Duplicate => {
+                self.duplicate += 1;
+                FrameOutcome::Duplicate
+            }
+            Admission::Reject(reason) => {
+                self.rejected += 1;
+                FrameOutcome::Rejected(reason)
+            }
+        }
+    }
+
+    /// Seconds from the first to the last accepted frame.
+    pub fn duration_s(&self) -> f64 {
+        match (self.first_timestamp_us, self.last_timestamp_us) {
+            (Some(a), Some(b)) => (b - a) as f64 / 1e6,
+            _ => 0.0,
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn raw(seq: u64) -> RawFrame {
+        RawFrame {
+            seq,
+            timestamp_us: seq as i64 * 10_000,
+            quaternions: [Some([1.0, 0.0, 0.0, 0.0]); 7],
+        }
+    }
+
+    #[test]
+    fn sequence_rules() {
+        let mut g = FrameGate::default();
+        assert!(matches!(g.admit(&raw(5)), Admission::Accept(_)));
+        assert_eq!(g.admit(&raw(5)), Admission::Duplicate);
+        assert!(matches!(g.admit(&raw(7)), Admission::Accept(_)));
+        assert_eq!(
+            g.admit(&raw(6)),
+            Admission::Reject("seq 6 is lower than the last accepted seq 7".into())
+        );
+        assert_eq!(g.admit(&raw(5)), Admission::Duplicate, "older resends are duplicates too");
+        assert!(matches!(g.admit(&raw(8)), Admission::Accept(_)));
+        assert_eq!(g.seen().ranges(), &[(5, 5), (7, 8)]);
+    }
+
+    #[test]
+    fn a_rejected_seq_is_not_marked_seen() {
+        let mut g = FrameGate::default();
+        let mut bad = raw(1);
+        bad.quaternions[3] = Some([0.0, 0.0, 0.0, 0.0]);
+        assert_eq!(g.admit(&bad), Admission::Reject("left_shank: the quaternion is zero".into()));
+        assert!(matches!(g.admit(&raw(1)), Admission::Accept(_)));
+        let mut bad = raw(2);
+        bad.quaternions[0] = Some([1.2, 0.0, 0.0, 0.0]);
+        assert!(matches!(g.admit(&bad), Admission::Reject(r) if r.starts_with("pelvis: the norm is 1.2000")));
+        let mut bad = raw(2);
+        bad.quaternions[6] = Some([f64::INFINITY, 0.0, 0.0, 0.0]);
+        assert!(matches!(g.admit(&bad), Admission::Reject(r) if r.contains("right_foot")));
+        let mut near = raw(2);
+        near.quaternions[6] = Some([0.995, 0.0, 0.0, 0.0]);
+        assert!(matches!(g.admit(&near), Admission::Accept(f) if (f.orientations[6].unwrap().w - 1.0).abs() < 1e-15));
+    }
+
+    #[test]
+    fn seq_set_contains() {
+        let s = SeqSet::from_ranges(vec![(10, 20), (1, 3)]);
+        for (n, want) in [(0, false), (1, true), (3, true), (4, false), (10, true), (20, true), (21, false)] {
+            assert_eq!(s.contains(n), want, "{n}");
+        }
+        assert_eq!(s.last(), Some(20));
+    }
+}

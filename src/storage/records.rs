@@ -1,0 +1,174 @@
+//! What the storage layer keeps, and its JSON bodies. The JSON is the
+//! storage layer's own format; the domain types carry no serde derives.
+
+use crate::kinematics::calibration::{ReferencePose, SensorQuality};
+use crate::kinematics::stats::AngleStats;
+use crate::kinematics::{Calibration, CalibrationMethod, ForwardAxis, Quat, SEGMENTS};
+use crate::session::{FrameGate, SeqSet, SessionState};
+use nalgebra::{Quaternion, Vector3};
+use serde::{Deserialize, Serialize};
+
+/// A calibration as stored: immutable, versioned per patient.
+#[derive(Clone, Debug, PartialEq)]
+pub struct StoredCalibration {
+    pub calibration_id: String,
+    pub patient_id: String,
+    pub version: i64,
+    pub created_at_us: i64,
+    pub stillness_limit_deg: f64,
+    /// Frames of the calibration stream that were rejected.
+    pub frames_rejected: u64,
+    pub calibration: Calibration,
+}
+
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum SessionStatus {
+    Open,
+    Completed,
+    Interrupted,
+}
+
+impl SessionStatus {
+    pub const fn as_str(self) -> &'static str {
+        match self {
+            SessionStatus::Open => "open",
+            SessionStatus::Completed => "completed",
+            SessionStatus::Interrupted => "interrupted",
+        }
+    }
+
+    pub fn parse(s: &str) -> Option<SessionStatus> {
+        [SessionStatus::Open, SessionStatus::Completed, SessionStatus::Interrupted]
+            .into_iter()
+            .find(|x| x.as_str() == s)
+    }
+}
+
+/// A session as stored.
+#[derive(Clone, Debug)]
+pub struct SessionRecord {
+    pub session_id: String,
+    pub patient_id: String,
+    pub calibration_id: String,
+    pub label: String,
+    pub status: SessionStatus,
+    pub started_at_us: i64,
+    pub ended_at_us: Option<i64>,
+    pub state: SessionState,
+}
+
+#[derive(Serialize, Deserialize)]
+pub(super) struct CalibrationBody {
+    method: String,
+    pelvis_forward_axis: [f64; 3],
+    reference_pose: [[f64; 3]; 6],
+    heading_rad: f64,
+    /// q_SB per segment, (w, x, y, z).
+    q_sb: [[f64; 4]; 7],
+    stillness_deg: [f64; 7],
+    samples: [usize; 7],
+    window_frames: usize,
+    warnings: Vec<String>,
+    stillness_limit_deg: f64,
+    frames_rejected: u64,
+}
+
+impl CalibrationBody {
+    pub(super) fn new(c: &StoredCalibration) -> CalibrationBody {
+        let cal = &c.calibration;
+        let v = cal.pelvis_forward_axis.vector();
+        CalibrationBody {
+            method: cal.method.name().to_owned(),
+            pelvis_forward_axis: [v.x, v.y, v.z],
+            reference_pose: cal.reference_pose.joints,
+            heading_rad: cal.heading_rad,
+            q_sb: cal.sensor_to_segment.map(|q| [q.w, q.i, q.j, q.k]),
+            stillness_deg: cal.quality.map(|q| q.stillness_deg),
+            samples: cal.quality.map(|q| q.samples),
+            window_frames: cal.window_frames,
+            warnings: cal.warnings.clone(),
+            stillness_limit_deg: c.stillness_limit_deg,
+            frames_rejected: c.frames_rejected,
+        }
+    }
+
+    /// Back to the domain: `(calibration, stillness limit, frames rejected)`.
+    pub(super) fn into_domain(self) -> Result<(Calibration, f64, u64), String> {
+        let method = CalibrationMethod::parse(&self.method)
+            .ok_or_else(|| format!("unknown calibration method `{}`", self.method))?;
+        let axis = ForwardAxis::from_vector(Vector3::from(self.pelvis_forward_axis))
+            .ok_or("the pelvis forward axis is degenerate")?;
+        let q_sb = self
+            .q_sb
+            .map(|[w, x, y, z]| Quat::new_normalize(Quaternion::new(w, x, y, z)));
+        let quality = SEGMENTS.map(|s| SensorQuality {
+            stillness_deg: self.stillness_deg[s.index()],
+            samples: self.samples[s.index()],
+        });
+        Ok((
+            Calibration {
+                method,
+                pelvis_forward_axis: axis,
+                reference_pose: ReferencePose {
+                    joints: self.reference_pose,
+                },
+                heading_rad: self.heading_rad,
+                sensor_to_segment: q_sb,
+                quality,
+                window_frames: self.window_frames,
+                warnings: self.warnings,
+            },
+            self.stillness_limit_deg,
+            self.frames_rejected,
+        ))
+    }
+}
+
+/// Per joint: count, min, max, sum (absent when the joint was never seen,
+/// because the JSON has no infinities).
+type JointParts = Option<(u64, [f64; 3], [f64; 3], [f64; 3])>;
+
+#[derive(Serialize, Deserialize)]
+pub(super) struct SessionBody {
+    seen: Vec<(u64, u64)>,
+    first_timestamp_us: Option<i64>,
+    last_timestamp_us: Option<i64>,
+    stats: Vec<JointParts>,
+}
+
+impl SessionBody {
+    pub(super) fn new(s: &SessionState) -> SessionBody {
+        SessionBody {
+            seen: s.gate.seen().ranges().to_vec(),
+            first_timestamp_us: s.first_timestamp_us,
+            last_timestamp_us: s.last_timestamp_us,
+            stats: (0..6)
+                .map(|j| {
+                    let p = s.stats.joint_parts(j);
+                    (p.0 > 0).then_some(p)
+                })
+                .collect(),
+        }
+    }
+
+    pub(super) fn into_state(self, accepted: u64, rejected: u64, duplicate: u64) -> Result<SessionState, String> {
+        if self.stats.len() != 6 {
+            return Err(format!("{} joints of statistics, expected 6", self.stats.len()));
+        }
+        let mut stats = AngleStats::default();
+        for (j, p) in self.stats.into_iter().enumerate() {
+            if let Some(p) = p {
+                stats.set_joint_parts(j, p);
+            }
+        }
+        Ok(SessionState {
+            gate: FrameGate::resume(SeqSet::from_ranges(self.seen)),
+            accepted,
+            rejected,
+            duplicate,
+            first_timestamp_us: self.first_timestamp_us,
+            last_timestamp_us: self.last_timestamp_us,
+            stats,
+        })
+    }
+}
