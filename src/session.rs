@@ -51,6 +51,9 @@ impl SeqSet {
 }
 
 /// What becomes of one frame.
+// Returned by value on the per-frame path: boxing the frame would allocate
+// for every frame, which is what the size difference would cost to avoid.
+#[allow(clippy::large_enum_variant)]
 #[derive(Clone, Debug, PartialEq)]
 pub enum Admission {
     Accept(SensorFrame),
@@ -176,7 +179,11 @@ mod tests {
             g.admit(&raw(6)),
             Admission::Reject("seq 6 is lower than the last accepted seq 7".into())
         );
-        assert_eq!(g.admit(&raw(5)), Admission::Duplicate, "older resends are duplicates too");
+        assert_eq!(
+            g.admit(&raw(5)),
+            Admission::Duplicate,
+            "older resends are duplicates too"
+        );
         assert!(matches!(g.admit(&raw(8)), Admission::Accept(_)));
         assert_eq!(g.seen().ranges(), &[(5, 5), (7, 8)]);
     }
@@ -186,23 +193,38 @@ mod tests {
         let mut g = FrameGate::default();
         let mut bad = raw(1);
         bad.quaternions[3] = Some([0.0, 0.0, 0.0, 0.0]);
-        assert_eq!(g.admit(&bad), Admission::Reject("left_shank: the quaternion is zero".into()));
+        assert_eq!(
+            g.admit(&bad),
+            Admission::Reject("left_shank: the quaternion is zero".into())
+        );
         assert!(matches!(g.admit(&raw(1)), Admission::Accept(_)));
         let mut bad = raw(2);
         bad.quaternions[0] = Some([1.2, 0.0, 0.0, 0.0]);
-        assert!(matches!(g.admit(&bad), Admission::Reject(r) if r.starts_with("pelvis: the norm is 1.2000")));
+        assert!(
+            matches!(g.admit(&bad), Admission::Reject(r) if r.starts_with("pelvis: the norm is 1.2000"))
+        );
         let mut bad = raw(2);
         bad.quaternions[6] = Some([f64::INFINITY, 0.0, 0.0, 0.0]);
         assert!(matches!(g.admit(&bad), Admission::Reject(r) if r.contains("right_foot")));
         let mut near = raw(2);
         near.quaternions[6] = Some([0.995, 0.0, 0.0, 0.0]);
-        assert!(matches!(g.admit(&near), Admission::Accept(f) if (f.orientations[6].unwrap().w - 1.0).abs() < 1e-15));
+        assert!(
+            matches!(g.admit(&near), Admission::Accept(f) if (f.orientations[6].unwrap().w - 1.0).abs() < 1e-15)
+        );
     }
 
     #[test]
     fn seq_set_contains() {
         let s = SeqSet::from_ranges(vec![(10, 20), (1, 3)]);
-        for (n, want) in [(0, false), (1, true), (3, true), (4, false), (10, true), (20, true), (21, false)] {
+        for (n, want) in [
+            (0, false),
+            (1, true),
+            (3, true),
+            (4, false),
+            (10, true),
+            (20, true),
+            (21, false),
+        ] {
             assert_eq!(s.contains(n), want, "{n}");
         }
         assert_eq!(s.last(), Some(20));

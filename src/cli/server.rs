@@ -16,7 +16,11 @@ pub enum LogFormat {
 #[derive(Debug, Args)]
 pub struct DatabaseArgs {
     /// sqlite://PATH, sqlite::memory: or postgres://USER@HOST:PORT/DB.
-    #[arg(long = "database", env = "GAITQ_DATABASE_URL", default_value = "sqlite://gaitq.db")]
+    #[arg(
+        long = "database",
+        env = "GAITQ_DATABASE_URL",
+        default_value = "sqlite://gaitq.db"
+    )]
     pub database: DatabaseUrl,
 }
 
@@ -44,7 +48,9 @@ pub struct ServeArgs {
 pub fn init_logging(format: LogFormat) {
     use tracing_subscriber::EnvFilter;
     let filter = EnvFilter::try_from_default_env().unwrap_or_else(|_| EnvFilter::new("info"));
-    let builder = tracing_subscriber::fmt().with_env_filter(filter).with_writer(std::io::stderr);
+    let builder = tracing_subscriber::fmt()
+        .with_env_filter(filter)
+        .with_writer(std::io::stderr);
     let _ = match format {
         LogFormat::Text => builder.try_init(),
         LogFormat::Json => builder.json().try_init(),
@@ -72,7 +78,8 @@ pub async fn open_store(url: &DatabaseUrl) -> Result<Store> {
 pub fn serve(args: ServeArgs) -> Result<()> {
     init_logging(args.log_format);
     let seconds = |s: f64, name: &str| -> Result<Duration> {
-        Duration::try_from_secs_f64(s).with_context(|| format!("--{name} must be a non-negative number of seconds"))
+        Duration::try_from_secs_f64(s)
+            .with_context(|| format!("--{name} must be a non-negative number of seconds"))
     };
     let config = ServerConfig {
         max_batch_frames: args.max_batch_frames.max(1),
@@ -107,13 +114,14 @@ async fn shutdown_signal() {
     let ctrl_c = tokio::signal::ctrl_c();
     #[cfg(unix)]
     {
-        let mut term = match tokio::signal::unix::signal(tokio::signal::unix::SignalKind::terminate()) {
-            Ok(s) => s,
-            Err(_) => {
-                let _ = ctrl_c.await;
-                return;
-            }
-        };
+        let mut term =
+            match tokio::signal::unix::signal(tokio::signal::unix::SignalKind::terminate()) {
+                Ok(s) => s,
+                Err(_) => {
+                    let _ = ctrl_c.await;
+                    return;
+                }
+            };
         tokio::select! {
             _ = ctrl_c => {}
             _ = term.recv() => {}

@@ -9,8 +9,14 @@ use crate::session::{RawFrame, SessionState};
 use crate::storage::{SessionRecord, SessionStatus, StoredCalibration};
 
 fn components(q: &Option<pb::Quaternion>) -> Option<[f64; 4]> {
-    q.as_ref()
-        .map(|q| [f64::from(q.w), f64::from(q.x), f64::from(q.y), f64::from(q.z)])
+    q.as_ref().map(|q| {
+        [
+            f64::from(q.w),
+            f64::from(q.x),
+            f64::from(q.y),
+            f64::from(q.z),
+        ]
+    })
 }
 
 impl From<&pb::ImuFrame> for RawFrame {

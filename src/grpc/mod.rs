@@ -14,8 +14,8 @@ pub mod pb {
 
 mod convert;
 mod error;
-mod service;
 mod server;
+mod service;
 
 pub use error::ServiceError;
 pub use server::{ServeError, ServerConfig, serve};

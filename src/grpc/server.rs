@@ -103,7 +103,9 @@ pub async fn serve(
     let drain = config.drain;
 
     let (health, health_service) = tonic_health::server::health_reporter();
-    health.set_serving::<GaitServiceServer<GaitServiceImpl>>().await;
+    health
+        .set_serving::<GaitServiceServer<GaitServiceImpl>>()
+        .await;
     let reflection = tonic_reflection::server::Builder::configure()
         .register_encoded_file_descriptor_set(pb::FILE_DESCRIPTOR_SET)
         .register_encoded_file_descriptor_set(tonic_health::pb::FILE_DESCRIPTOR_SET)
@@ -116,12 +118,22 @@ pub async fn serve(
     let sequence = async move {
         shutdown.await;
         info!("shutdown: health NOT_SERVING, draining open streams");
-        health.set_not_serving::<GaitServiceServer<GaitServiceImpl>>().await;
-        health.set_service_status("", tonic_health::ServingStatus::NotServing).await;
+        health
+            .set_not_serving::<GaitServiceServer<GaitServiceImpl>>()
+            .await;
+        health
+            .set_service_status("", tonic_health::ServingStatus::NotServing)
+            .await;
         let _ = draining_tx.send(true);
         let mut count = open.subscribe();
-        if tokio::time::timeout(drain, count.wait_for(|n| *n == 0)).await.is_err() {
-            info!(open = *count.borrow(), "drain period over: interrupting open streams");
+        if tokio::time::timeout(drain, count.wait_for(|n| *n == 0))
+            .await
+            .is_err()
+        {
+            info!(
+                open = *count.borrow(),
+                "drain period over: interrupting open streams"
+            );
         }
         let _ = stop_tx.send(true);
         let _ = count.wait_for(|n| *n == 0).await;

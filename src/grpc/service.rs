@@ -12,7 +12,9 @@ use super::error::ServiceError;
 use super::pb::{self, gait_service_server::GaitService};
 use super::server::{Lifecycle, ServerConfig, StreamGuard};
 use crate::clock::{now_us, rfc3339};
-use crate::kinematics::{Calibration, CalibrationError, CalibrationMethod, CalibrationOptions, ForwardAxis, Solver};
+use crate::kinematics::{
+    Calibration, CalibrationError, CalibrationMethod, CalibrationOptions, ForwardAxis, Solver,
+};
 use crate::session::{Admission, FrameGate, FrameOutcome, RawFrame, SessionState};
 use crate::storage::{Cursor, SessionRecord, SessionStatus, Store, StoredCalibration};
 use std::time::Instant;
@@ -75,22 +77,32 @@ impl GaitServiceImpl {
                         format!("no calibration `{id}` for patient `{patient_id}`"),
                     )
                 }),
-            None => self.store.latest_calibration(patient_id).await?.ok_or_else(|| {
-                ServiceError::precondition(
-                    "start.calibration_id",
-                    format!("patient `{patient_id}` has no calibration: run Calibrate first"),
-                )
-            }),
+            None => self
+                .store
+                .latest_calibration(patient_id)
+                .await?
+                .ok_or_else(|| {
+                    ServiceError::precondition(
+                        "start.calibration_id",
+                        format!("patient `{patient_id}` has no calibration: run Calibrate first"),
+                    )
+                }),
         }
     }
 
     /// Creates the session a `SessionStart` asks for, or reopens the
     /// interrupted one it resumes.
-    async fn open_session(&self, start: &pb::SessionStart) -> Result<(SessionRecord, Solver), ServiceError> {
+    async fn open_session(
+        &self,
+        start: &pb::SessionStart,
+    ) -> Result<(SessionRecord, Solver), ServiceError> {
         let patient_id = start.patient_id.as_str();
         self.known_patient(patient_id, "start.patient_id").await?;
         if start.label.chars().count() > 200 {
-            return Err(ServiceError::invalid("start.label", "longer than 200 characters"));
+            return Err(ServiceError::invalid(
+                "start.label",
+                "longer than 200 characters",
+            ));
         }
         if let Some(resume) = start.resume_session_id.as_deref() {
             let mut record = self
@@ -109,10 +121,15 @@ impl GaitServiceImpl {
             {
                 return Err(ServiceError::invalid(
                     "start.calibration_id",
-                    format!("`{c}` is not the calibration of the resumed session ({})", record.calibration_id),
+                    format!(
+                        "`{c}` is not the calibration of the resumed session ({})",
+                        record.calibration_id
+                    ),
                 ));
             }
-            if record.status != SessionStatus::Interrupted || !self.store.reopen_session(resume).await? {
+            if record.status != SessionStatus::Interrupted
+                || !self.store.reopen_session(resume).await?
+            {
                 return Err(ServiceError::precondition(
                     "start.resume_session_id",
                     format!(
@@ -121,7 +138,9 @@ impl GaitServiceImpl {
                     ),
                 ));
             }
-            let cal = self.resolve_calibration(patient_id, Some(&record.calibration_id)).await?;
+            let cal = self
+                .resolve_calibration(patient_id, Some(&record.calibration_id))
+                .await?;
             record.status = SessionStatus::Open;
             record.ended_at_us = None;
             return Ok((record, Solver::new(&cal.calibration)));
@@ -162,7 +181,9 @@ impl GaitServiceImpl {
 fn validate_patient_id(id: &str, field: &str) -> Result<(), ServiceError> {
     let ok = !id.is_empty()
         && id.len() <= 128
-        && id.bytes().all(|b| b.is_ascii_alphanumeric() || b"._:-".contains(&b));
+        && id
+            .bytes()
+            .all(|b| b.is_ascii_alphanumeric() || b"._:-".contains(&b));
     if ok {
         Ok(())
     } else if id.is_empty() {
@@ -180,7 +201,10 @@ fn first_message_error(rpc: &str) -> ServiceError {
 }
 
 fn no_start_error(rpc: &str) -> ServiceError {
-    ServiceError::invalid("msg", format!("the {rpc} stream ended before its `start` message"))
+    ServiceError::invalid(
+        "msg",
+        format!("the {rpc} stream ended before its `start` message"),
+    )
 }
 
 fn second_start(message_no: u64) -> ServiceError {
@@ -188,7 +212,10 @@ fn second_start(message_no: u64) -> ServiceError {
 }
 
 fn empty_message(message_no: u64) -> ServiceError {
-    ServiceError::invalid("msg", format!("message {message_no} sets neither `start` nor `frames`"))
+    ServiceError::invalid(
+        "msg",
+        format!("message {message_no} sets neither `start` nor `frames`"),
+    )
 }
 
 fn page_size(requested: u32) -> i64 {
@@ -200,7 +227,9 @@ fn page_size(requested: u32) -> i64 {
 
 fn calibration_options(start: &pb::CalibrationStart) -> Result<CalibrationOptions, ServiceError> {
     let method = match pb::CalibrationMethod::try_from(start.method) {
-        Ok(pb::CalibrationMethod::Unspecified | pb::CalibrationMethod::NPose) => CalibrationMethod::NPose,
+        Ok(pb::CalibrationMethod::Unspecified | pb::CalibrationMethod::NPose) => {
+            CalibrationMethod::NPose
+        }
         Err(_) => {
             return Err(ServiceError::invalid(
                 "start.method",
@@ -241,12 +270,18 @@ fn calibration_options(start: &pb::CalibrationStart) -> Result<CalibrationOption
 fn calibration_error(e: CalibrationError) -> ServiceError {
     let message = e.to_string();
     match e {
-        CalibrationError::EmptyWindow => ServiceError::invalid("frames", "no usable frames: send the still N-pose window"),
+        CalibrationError::EmptyWindow => {
+            ServiceError::invalid("frames", "no usable frames: send the still N-pose window")
+        }
         CalibrationError::NoSamples { segment } | CalibrationError::SensorMoved { segment, .. } => {
             ServiceError::precondition(format!("frames.{segment}"), message)
         }
-        CalibrationError::ForwardAxisVertical { .. } => ServiceError::precondition("start.pelvis_forward_axis", message),
-        CalibrationError::InvalidOption { field, reason } => ServiceError::invalid(format!("start.{field}"), reason),
+        CalibrationError::ForwardAxisVertical { .. } => {
+            ServiceError::precondition("start.pelvis_forward_axis", message)
+        }
+        CalibrationError::InvalidOption { field, reason } => {
+            ServiceError::invalid(format!("start.{field}"), reason)
+        }
     }
 }
 
@@ -275,7 +310,9 @@ impl GaitService for GaitServiceImpl {
         let _guard = self.admit_stream()?;
         let mut inbound = request.into_inner();
         let start = match inbound.message().await? {
-            Some(pb::CalibrateRequest { msg: Some(Msg::Start(s)) }) => s,
+            Some(pb::CalibrateRequest {
+                msg: Some(Msg::Start(s)),
+            }) => s,
             Some(_) => return Err(first_message_error("Calibrate").into()),
             None => return Err(no_start_error("Calibrate").into()),
         };
@@ -297,9 +334,15 @@ impl GaitService for GaitServiceImpl {
             message_no += 1;
             match msg {
                 None => break,
-                Some(pb::CalibrateRequest { msg: None }) => return Err(empty_message(message_no).into()),
-                Some(pb::CalibrateRequest { msg: Some(Msg::Start(_)) }) => return Err(second_start(message_no).into()),
-                Some(pb::CalibrateRequest { msg: Some(Msg::Frames(batch)) }) => {
+                Some(pb::CalibrateRequest { msg: None }) => {
+                    return Err(empty_message(message_no).into());
+                }
+                Some(pb::CalibrateRequest {
+                    msg: Some(Msg::Start(_)),
+                }) => return Err(second_start(message_no).into()),
+                Some(pb::CalibrateRequest {
+                    msg: Some(Msg::Frames(batch)),
+                }) => {
                     self.check_batch(&batch, message_no)?;
                     if frames.len() + batch.frames.len() > self.config.max_calibration_frames {
                         return Err(ServiceError::ResourceExhausted {
@@ -326,17 +369,27 @@ impl GaitService for GaitServiceImpl {
         }
         let mut calibration = Calibration::n_pose(&frames, &options).map_err(calibration_error)?;
         if let Some(first) = first_rejection {
-            calibration
-                .warnings
-                .push(format!("{rejected} frames were rejected and left out (first: {first})"));
+            calibration.warnings.push(format!(
+                "{rejected} frames were rejected and left out (first: {first})"
+            ));
         }
         let stored = self
             .store
-            .insert_calibration(&start.patient_id, calibration, options.stillness_limit_deg, rejected)
+            .insert_calibration(
+                &start.patient_id,
+                calibration,
+                options.stillness_limit_deg,
+                rejected,
+            )
             .await
             .map_err(ServiceError::from)?;
         tracing::Span::current().record("calibration_id", stored.calibration_id.as_str());
-        info!(version = stored.version, frames = frames.len(), rejected, "calibration stored");
+        info!(
+            version = stored.version,
+            frames = frames.len(),
+            rejected,
+            "calibration stored"
+        );
         Ok(Response::new(pb::CalibrateResponse {
             calibration: Some(convert::calibration(&stored)),
         }))
@@ -353,12 +406,15 @@ impl GaitService for GaitServiceImpl {
         let guard = self.admit_stream()?;
         let mut inbound = request.into_inner();
         let start = match inbound.message().await? {
-            Some(pb::AlignRequest { msg: Some(Msg::Start(s)) }) => s,
+            Some(pb::AlignRequest {
+                msg: Some(Msg::Start(s)),
+            }) => s,
             Some(_) => return Err(first_message_error("AlignStream").into()),
             None => return Err(no_start_error("AlignStream").into()),
         };
         tracing::Span::current().record("patient_id", start.patient_id.as_str());
-        self.known_patient(&start.patient_id, "start.patient_id").await?;
+        self.known_patient(&start.patient_id, "start.patient_id")
+            .await?;
         let cal = self
             .resolve_calibration(&start.patient_id, start.calibration_id.as_deref())
             .await?;
@@ -370,7 +426,10 @@ impl GaitService for GaitServiceImpl {
         let check = move |b: &pb::FrameBatch, n| {
             (b.frames.len() > max_batch).then(|| ServiceError::ResourceExhausted {
                 field: "frames".into(),
-                message: format!("message {n} carries {} frames, more than the limit of {max_batch} per batch", b.frames.len()),
+                message: format!(
+                    "message {n} carries {} frames, more than the limit of {max_batch} per batch",
+                    b.frames.len()
+                ),
             })
         };
         tokio::spawn(
@@ -388,26 +447,40 @@ impl GaitService for GaitServiceImpl {
                     let batch = match msg {
                         Err(status) => break End::ClientGone(status.to_string()),
                         Ok(None) => break End::Completed,
-                        Ok(Some(pb::AlignRequest { msg: None })) => break End::Error(empty_message(message_no)),
-                        Ok(Some(pb::AlignRequest { msg: Some(Msg::Start(_)) })) => break End::Error(second_start(message_no)),
-                        Ok(Some(pb::AlignRequest { msg: Some(Msg::Frames(b)) })) => b,
+                        Ok(Some(pb::AlignRequest { msg: None })) => {
+                            break End::Error(empty_message(message_no));
+                        }
+                        Ok(Some(pb::AlignRequest {
+                            msg: Some(Msg::Start(_)),
+                        })) => break End::Error(second_start(message_no)),
+                        Ok(Some(pb::AlignRequest {
+                            msg: Some(Msg::Frames(b)),
+                        })) => b,
                     };
                     if let Some(e) = check(&batch, message_no) {
                         break End::Error(e);
                     }
                     let mut out = pb::AlignResponse {
                         frames: Vec::with_capacity(batch.frames.len()),
-                        calibration_id: if message_no == 2 { cal.calibration_id.clone() } else { String::new() },
+                        calibration_id: if message_no == 2 {
+                            cal.calibration_id.clone()
+                        } else {
+                            String::new()
+                        },
                         ..Default::default()
                     };
                     for f in &batch.frames {
                         let raw = RawFrame::from(f);
                         match gate.admit(&raw) {
-                            Admission::Accept(frame) => {
-                                out.frames.push(convert::aligned_frame(&raw, &solver.level_orientations(&frame)))
-                            }
+                            Admission::Accept(frame) => out.frames.push(convert::aligned_frame(
+                                &raw,
+                                &solver.level_orientations(&frame),
+                            )),
                             Admission::Duplicate => out.duplicates += 1,
-                            Admission::Reject(reason) => out.rejected.push(pb::RejectedFrame { seq: raw.seq, reason }),
+                            Admission::Reject(reason) => out.rejected.push(pb::RejectedFrame {
+                                seq: raw.seq,
+                                reason,
+                            }),
                         }
                     }
                     if tx.send(Ok(out)).await.is_err() {
@@ -441,7 +514,9 @@ impl GaitService for GaitServiceImpl {
         let guard = self.admit_stream()?;
         let mut inbound = request.into_inner();
         let start = match inbound.message().await? {
-            Some(pb::JointAnglesRequest { msg: Some(Msg::Start(s)) }) => s,
+            Some(pb::JointAnglesRequest {
+                msg: Some(Msg::Start(s)),
+            }) => s,
             Some(_) => return Err(first_message_error("ComputeJointAngles").into()),
             None => return Err(no_start_error("ComputeJointAngles").into()),
         };
@@ -560,10 +635,17 @@ impl GaitService for GaitServiceImpl {
     }
 
     #[tracing::instrument(skip_all, fields(rpc = "RegisterPatient"))]
-    async fn register_patient(&self, request: Request<pb::RegisterPatientRequest>) -> Result<Response<pb::Patient>, Status> {
+    async fn register_patient(
+        &self,
+        request: Request<pb::RegisterPatientRequest>,
+    ) -> Result<Response<pb::Patient>, Status> {
         let r = request.into_inner();
         validate_patient_id(&r.patient_id, "patient_id")?;
-        let created = self.store.register_patient(&r.patient_id).await.map_err(ServiceError::from)?;
+        let created = self
+            .store
+            .register_patient(&r.patient_id)
+            .await
+            .map_err(ServiceError::from)?;
         Ok(Response::new(pb::Patient {
             patient_id: r.patient_id,
             created_at: rfc3339(created),
@@ -571,7 +653,10 @@ impl GaitService for GaitServiceImpl {
     }
 
     #[tracing::instrument(skip_all, fields(rpc = "GetCalibration"))]
-    async fn get_calibration(&self, request: Request<pb::GetCalibrationRequest>) -> Result<Response<pb::Calibration>, Status> {
+    async fn get_calibration(
+        &self,
+        request: Request<pb::GetCalibrationRequest>,
+    ) -> Result<Response<pb::Calibration>, Status> {
         let id = request.into_inner().calibration_id;
         if id.is_empty() {
             return Err(ServiceError::invalid("calibration_id", "is required").into());
@@ -581,7 +666,9 @@ impl GaitService for GaitServiceImpl {
             .get_calibration(&id)
             .await
             .map_err(ServiceError::from)?
-            .ok_or_else(|| ServiceError::not_found("calibration_id", format!("no calibration `{id}`")))?;
+            .ok_or_else(|| {
+                ServiceError::not_found("calibration_id", format!("no calibration `{id}`"))
+            })?;
         Ok(Response::new(convert::calibration(&c)))
     }
 
@@ -598,7 +685,9 @@ impl GaitService for GaitServiceImpl {
                 t.strip_prefix('v')
                     .and_then(|v| v.parse().ok())
                     .map(Cursor::Version)
-                    .ok_or_else(|| ServiceError::invalid("page_token", "not a token this service issued"))?,
+                    .ok_or_else(|| {
+                        ServiceError::invalid("page_token", "not a token this service issued")
+                    })?,
             ),
         };
         let limit = page_size(r.page_size);
@@ -620,7 +709,10 @@ impl GaitService for GaitServiceImpl {
     }
 
     #[tracing::instrument(skip_all, fields(rpc = "GetSession"))]
-    async fn get_session(&self, request: Request<pb::GetSessionRequest>) -> Result<Response<pb::SessionSummary>, Status> {
+    async fn get_session(
+        &self,
+        request: Request<pb::GetSessionRequest>,
+    ) -> Result<Response<pb::SessionSummary>, Status> {
         let id = request.into_inner().session_id;
         if id.is_empty() {
             return Err(ServiceError::invalid("session_id", "is required").into());
@@ -646,7 +738,9 @@ impl GaitService for GaitServiceImpl {
             t => Some(
                 t.split_once(':')
                     .and_then(|(ts, id)| Some(Cursor::Started(ts.parse().ok()?, id.to_owned())))
-                    .ok_or_else(|| ServiceError::invalid("page_token", "not a token this service issued"))?,
+                    .ok_or_else(|| {
+                        ServiceError::invalid("page_token", "not a token this service issued")
+                    })?,
             ),
         };
         let limit = page_size(r.page_size);
@@ -675,7 +769,12 @@ mod tests {
     #[test]
     fn patient_ids_are_opaque_tokens() {
         assert!(validate_patient_id("p-0042.a:b_c", "f").is_ok());
-        assert!(validate_patient_id("", "f").unwrap_err().to_string().contains("f: is required"));
+        assert!(
+            validate_patient_id("", "f")
+                .unwrap_err()
+                .to_string()
+                .contains("f: is required")
+        );
         assert!(validate_patient_id("Jane Doe", "f").is_err());
         assert!(validate_patient_id(&"x".repeat(129), "f").is_err());
     }

@@ -34,7 +34,9 @@ impl CalibrationMethod {
 
     /// The method named `name` (as [`CalibrationMethod::name`] spells it).
     pub fn parse(name: &str) -> Option<CalibrationMethod> {
-        [CalibrationMethod::NPose].into_iter().find(|m| m.name() == name)
+        [CalibrationMethod::NPose]
+            .into_iter()
+            .find(|m| m.name() == name)
     }
 }
 

@@ -95,7 +95,13 @@ impl fmt::Display for DatabaseUrl {
             (Some(s), Some(at)) if at > s => {
                 let userinfo = &self.0[s + 3..at];
                 match userinfo.find(':') {
-                    Some(c) => write!(f, "{}{}:***{}", &self.0[..s + 3], &userinfo[..c], &self.0[at..]),
+                    Some(c) => write!(
+                        f,
+                        "{}{}:***{}",
+                        &self.0[..s + 3],
+                        &userinfo[..c],
+                        &self.0[at..]
+                    ),
                     None => f.write_str(&self.0),
                 }
             }
@@ -114,7 +120,8 @@ impl std::str::FromStr for DatabaseUrl {
     type Err = StorageError;
     fn from_str(s: &str) -> Result<Self> {
         let url = DatabaseUrl::new(s);
-        url.backend().ok_or_else(|| StorageError::UnsupportedUrl(url.to_string()))?;
+        url.backend()
+            .ok_or_else(|| StorageError::UnsupportedUrl(url.to_string()))?;
         Ok(url)
     }
 }
@@ -166,8 +173,12 @@ impl Store {
                     .max_connections(4)
                     .after_connect(|conn, _| {
                         Box::pin(async move {
-                            sqlx::query("PRAGMA journal_mode = WAL").execute(&mut *conn).await?;
-                            sqlx::query("PRAGMA synchronous = NORMAL").execute(&mut *conn).await?;
+                            sqlx::query("PRAGMA journal_mode = WAL")
+                                .execute(&mut *conn)
+                                .await?;
+                            sqlx::query("PRAGMA synchronous = NORMAL")
+                                .execute(&mut *conn)
+                                .await?;
                             sqlite_pragmas(conn).await
                         })
                     })
@@ -203,8 +214,16 @@ impl Store {
 
     pub async fn migrate(&self) -> Result<()> {
         match self.backend {
-            Backend::Sqlite => sqlx::migrate!("./migrations/sqlite").run(&self.pool).await?,
-            Backend::Postgres => sqlx::migrate!("./migrations/postgres").run(&self.pool).await?,
+            Backend::Sqlite => {
+                sqlx::migrate!("./migrations/sqlite")
+                    .run(&self.pool)
+                    .await?
+            }
+            Backend::Postgres => {
+                sqlx::migrate!("./migrations/postgres")
+                    .run(&self.pool)
+                    .await?
+            }
         }
         Ok(())
     }
@@ -225,20 +244,23 @@ impl Store {
         .bind(now_us())
         .execute(&self.pool)
         .await?;
-        let row = sqlx::query("SELECT created_at_us FROM patients WHERE tenant_id = $1 AND patient_id = $2")
-            .bind(&self.tenant)
-            .bind(patient_id)
-            .fetch_one(&self.pool)
-            .await?;
+        let row = sqlx::query(
+            "SELECT created_at_us FROM patients WHERE tenant_id = $1 AND patient_id = $2",
+        )
+        .bind(&self.tenant)
+        .bind(patient_id)
+        .fetch_one(&self.pool)
+        .await?;
         Ok(row.try_get(0)?)
     }
 
     pub async fn patient_exists(&self, patient_id: &str) -> Result<bool> {
-        let row = sqlx::query("SELECT COUNT(*) FROM patients WHERE tenant_id = $1 AND patient_id = $2")
-            .bind(&self.tenant)
-            .bind(patient_id)
-            .fetch_one(&self.pool)
-            .await?;
+        let row =
+            sqlx::query("SELECT COUNT(*) FROM patients WHERE tenant_id = $1 AND patient_id = $2")
+                .bind(&self.tenant)
+                .bind(patient_id)
+                .fetch_one(&self.pool)
+                .await?;
         Ok(row.try_get::<i64, _>(0)? > 0)
     }
 
@@ -261,7 +283,8 @@ impl Store {
             frames_rejected,
             calibration,
         };
-        let body = serde_json::to_string(&CalibrationBody::new(&stored)).expect("plain data serializes");
+        let body =
+            serde_json::to_string(&CalibrationBody::new(&stored)).expect("plain data serializes");
         // Two calibrations of one patient at once may pick the same version;
         // the unique key refuses the second, which then tries again.
         let mut attempt = 0;
@@ -306,16 +329,22 @@ impl Store {
     }
 
     pub async fn get_calibration(&self, calibration_id: &str) -> Result<Option<StoredCalibration>> {
-        let row = sqlx::query(select_calibrations!("WHERE tenant_id = $1 AND calibration_id = $2"))
-            .bind(&self.tenant)
-            .bind(calibration_id)
-            .fetch_optional(&self.pool)
-            .await?;
+        let row = sqlx::query(select_calibrations!(
+            "WHERE tenant_id = $1 AND calibration_id = $2"
+        ))
+        .bind(&self.tenant)
+        .bind(calibration_id)
+        .fetch_optional(&self.pool)
+        .await?;
         row.map(|r| calibration_from_row(&r)).transpose()
     }
 
     pub async fn latest_calibration(&self, patient_id: &str) -> Result<Option<StoredCalibration>> {
-        Ok(self.list_calibrations(patient_id, 1, None).await?.into_iter().next())
+        Ok(self
+            .list_calibrations(patient_id, 1, None)
+            .await?
+            .into_iter()
+            .next())
     }
 
     /// Newest first, `limit` at most, after `cursor`.
@@ -429,7 +458,11 @@ impl Store {
         .bind(&self.tenant)
         .bind(patient_id)
         .bind(t)
-        .bind(if cursor.is_some() { id } else { "\u{10FFFF}".to_owned() })
+        .bind(if cursor.is_some() {
+            id
+        } else {
+            "\u{10FFFF}".to_owned()
+        })
         .bind(limit)
         .fetch_all(&self.pool)
         .await?;
@@ -437,16 +470,19 @@ impl Store {
     }
 }
 
-
 async fn sqlite_pragmas(conn: &mut sqlx::AnyConnection) -> Result<(), sqlx::Error> {
-    sqlx::query("PRAGMA foreign_keys = ON").execute(&mut *conn).await?;
+    sqlx::query("PRAGMA foreign_keys = ON")
+        .execute(&mut *conn)
+        .await?;
     Ok(())
 }
 
 fn is_conflict(e: &sqlx::Error) -> bool {
     match e {
         sqlx::Error::Database(d) => {
-            d.is_unique_violation() || d.message().contains("database is locked") || d.code().as_deref() == Some("40001")
+            d.is_unique_violation()
+                || d.message().contains("database is locked")
+                || d.code().as_deref() == Some("40001")
         }
         _ => false,
     }
@@ -465,7 +501,8 @@ fn calibration_from_row(r: &AnyRow) -> Result<StoredCalibration> {
         reason,
     };
     let body: CalibrationBody = serde_json::from_str(&body).map_err(|e| corrupt(e.to_string()))?;
-    let (calibration, stillness_limit_deg, frames_rejected) = body.into_domain().map_err(corrupt)?;
+    let (calibration, stillness_limit_deg, frames_rejected) =
+        body.into_domain().map_err(corrupt)?;
     Ok(StoredCalibration {
         calibration_id: calibration_id.clone(),
         patient_id: r.try_get(1)?,
@@ -485,11 +522,14 @@ fn session_from_row(r: &AnyRow) -> Result<SessionRecord> {
         reason,
     };
     let status: String = r.try_get(4)?;
-    let status = SessionStatus::parse(&status).ok_or_else(|| corrupt(format!("unknown status `{status}`")))?;
+    let status = SessionStatus::parse(&status)
+        .ok_or_else(|| corrupt(format!("unknown status `{status}`")))?;
     let count = |i: usize| -> Result<u64> { Ok(r.try_get::<i64, _>(i)?.max(0) as u64) };
     let body: String = r.try_get(10)?;
     let body: SessionBody = serde_json::from_str(&body).map_err(|e| corrupt(e.to_string()))?;
-    let state = body.into_state(count(7)?, count(8)?, count(9)?).map_err(corrupt)?;
+    let state = body
+        .into_state(count(7)?, count(8)?, count(9)?)
+        .map_err(corrupt)?;
     Ok(SessionRecord {
         session_id: session_id.clone(),
         patient_id: r.try_get(1)?,

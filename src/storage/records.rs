@@ -38,9 +38,13 @@ impl SessionStatus {
     }
 
     pub fn parse(s: &str) -> Option<SessionStatus> {
-        [SessionStatus::Open, SessionStatus::Completed, SessionStatus::Interrupted]
-            .into_iter()
-            .find(|x| x.as_str() == s)
+        [
+            SessionStatus::Open,
+            SessionStatus::Completed,
+            SessionStatus::Interrupted,
+        ]
+        .into_iter()
+        .find(|x| x.as_str() == s)
     }
 }
 
@@ -151,9 +155,17 @@ impl SessionBody {
         }
     }
 
-    pub(super) fn into_state(self, accepted: u64, rejected: u64, duplicate: u64) -> Result<SessionState, String> {
+    pub(super) fn into_state(
+        self,
+        accepted: u64,
+        rejected: u64,
+        duplicate: u64,
+    ) -> Result<SessionState, String> {
         if self.stats.len() != 6 {
-            return Err(format!("{} joints of statistics, expected 6", self.stats.len()));
+            return Err(format!(
+                "{} joints of statistics, expected 6",
+                self.stats.len()
+            ));
         }
         let mut stats = AngleStats::default();
         for (j, p) in self.stats.into_iter().enumerate() {

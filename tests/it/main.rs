@@ -1,5 +1,7 @@
 //! gaitq's integration tests: one binary, one module per area.
 
+mod app;
 mod cli;
 mod invariance;
+mod service;
 mod support;

@@ -1,0 +1,306 @@
+//! `spawn_app`: the real server on port 0 with a fresh, migrated database
+//! (in-memory SQLite, or a new PostgreSQL database when
+//! GAITQ_TEST_DATABASE_URL is set), and a typed client.
+
+use gaitq::formats::Recording;
+use gaitq::grpc::pb::gait_service_client::GaitServiceClient;
+use gaitq::grpc::{self, ServeError, ServerConfig, pb};
+use gaitq::storage::{DatabaseUrl, Store};
+use std::io::Write;
+use std::sync::Once;
+use tokio::sync::oneshot;
+use tokio::task::JoinHandle;
+use tonic::transport::Channel;
+
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Backend {
+    Sqlite,
+    Postgres,
+}
+
+pub struct TestApp {
+    pub addr: std::net::SocketAddr,
+    pub client: GaitServiceClient<Channel>,
+    pub channel: Channel,
+    pub store: Store,
+    shutdown: Option<oneshot::Sender<()>>,
+    server: Option<JoinHandle<Result<(), ServeError>>>,
+    postgres: Option<(String, String)>,
+}
+
+const PG_ENV: &str = "GAITQ_TEST_DATABASE_URL";
+
+fn say_skipped() {
+    static ONCE: Once = Once::new();
+    ONCE.call_once(|| {
+        // Straight to stderr, past the test harness's capture.
+        let _ = writeln!(
+            std::io::stderr(),
+            "note: PostgreSQL suite skipped: set {PG_ENV} (for example postgres://root@127.0.0.1:5432/test) to run it"
+        );
+    });
+}
+
+/// A new, empty PostgreSQL database next to the one the URL names.
+async fn fresh_postgres(base: &str) -> (String, String) {
+    sqlx::any::install_default_drivers();
+    let name = format!("gaitq_t_{}", uuid::Uuid::new_v4().simple());
+    let admin = sqlx::AnyPool::connect(base)
+        .await
+        .expect("connect to the test PostgreSQL");
+    sqlx::query(sqlx::AssertSqlSafe(format!("CREATE DATABASE {name}")))
+        .execute(&admin)
+        .await
+        .expect("create test database");
+    admin.close().await;
+    let cut = base.rfind('/').expect("URL with a database name");
+    (format!("{}/{name}", &base[..cut]), name)
+}
+
+pub async fn spawn_app(backend: Backend) -> Option<TestApp> {
+    spawn_app_with(backend, ServerConfig::default()).await
+}
+
+pub async fn spawn_app_with(backend: Backend, config: ServerConfig) -> Option<TestApp> {
+    let (url, postgres) = match backend {
+        Backend::Sqlite => ("sqlite::memory:".to_owned(), None),
+        Backend::Postgres => match std::env::var(PG_ENV) {
+            Ok(base) if !base.is_empty() => {
+                let (url, name) = fresh_postgres(&base).await;
+                (url, Some((base, name)))
+            }
+            _ => {
+                say_skipped();
+                return None;
+            }
+        },
+    };
+    let store = Store::connect(&DatabaseUrl::new(url))
+        .await
+        .expect("connect");
+    store.migrate().await.expect("migrate");
+    let listener = tokio::net::TcpListener::bind("127.0.0.1:0").await.unwrap();
+    let addr = listener.local_addr().unwrap();
+    let (tx, rx) = oneshot::channel::<()>();
+    let server = tokio::spawn(grpc::serve(listener, store.clone(), config, async move {
+        let _ = rx.await;
+    }));
+    let channel = Channel::from_shared(format!("http://{addr}"))
+        .unwrap()
+        .connect()
+        .await
+        .expect("connect to the test server");
+    Some(TestApp {
+        addr,
+        client: GaitServiceClient::new(channel.clone()),
+        channel,
+        store,
+        shutdown: Some(tx),
+        server: Some(server),
+        postgres,
+    })
+}
+
+impl TestApp {
+    /// Sends the shutdown signal and waits for the server to stop.
+    pub async fn shut_down(&mut self) {
+        if let Some(tx) = self.shutdown.take() {
+            let _ = tx.send(());
+        }
+        if let Some(h) = self.server.take() {
+            h.await.expect("server task").expect("server result");
+        }
+    }
+
+    /// The shutdown trigger, for tests that signal without waiting.
+    pub fn shutdown_handle(&mut self) -> Option<oneshot::Sender<()>> {
+        self.shutdown.take()
+    }
+
+    /// Stops the server and drops a PostgreSQL test database.
+    pub async fn finish(mut self) {
+        self.shut_down().await;
+        self.store.close().await;
+        if let Some((base, name)) = self.postgres.take() {
+            let admin = sqlx::AnyPool::connect(&base).await.unwrap();
+            let _ = sqlx::query(sqlx::AssertSqlSafe(format!(
+                "DROP DATABASE IF EXISTS {name} WITH (FORCE)"
+            )))
+            .execute(&admin)
+            .await;
+            admin.close().await;
+        }
+    }
+}
+
+/// Runs an async test body on both backends.
+#[macro_export]
+macro_rules! both_backends {
+    ($($name:ident),* $(,)?) => {
+        $(
+            mod $name {
+                #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+                async fn sqlite() {
+                    super::$name($crate::app::Backend::Sqlite).await
+                }
+                #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+                async fn postgres() {
+                    super::$name($crate::app::Backend::Postgres).await
+                }
+            }
+        )*
+    };
+}
+
+fn q(q: &Option<gaitq::kinematics::Quat>) -> Option<pb::Quaternion> {
+    q.as_ref().map(|q| pb::Quaternion {
+        w: q.w as f32,
+        x: q.i as f32,
+        y: q.j as f32,
+        z: q.k as f32,
+    })
+}
+
+/// Frames `range` of a recording as wire frames (`seq` = index + 1).
+pub fn imu_frames(rec: &Recording, range: std::ops::Range<usize>) -> Vec<pb::ImuFrame> {
+    range
+        .map(|i| {
+            let o = &rec.frames[i].orientations;
+            pb::ImuFrame {
+                seq: i as u64 + 1,
+                timestamp_us: (rec.times[i] * 1e6).round() as i64,
+                pelvis: q(&o[0]),
+                left_thigh: q(&o[1]),
+                right_thigh: q(&o[2]),
+                left_shank: q(&o[3]),
+                right_shank: q(&o[4]),
+                left_foot: q(&o[5]),
+                right_foot: q(&o[6]),
+            }
+        })
+        .collect()
+}
+
+pub fn fixture(name: &str) -> Recording {
+    gaitq::formats::read_recording(&crate::support::data(name)).unwrap()
+}
+
+pub fn calibrate_requests(
+    patient: &str,
+    frames: Vec<pb::ImuFrame>,
+    batch: usize,
+) -> Vec<pb::CalibrateRequest> {
+    use pb::calibrate_request::Msg;
+    let mut v = vec![pb::CalibrateRequest {
+        msg: Some(Msg::Start(pb::CalibrationStart {
+            patient_id: patient.into(),
+            ..Default::default()
+        })),
+    }];
+    v.extend(frames.chunks(batch).map(|c| pb::CalibrateRequest {
+        msg: Some(Msg::Frames(pb::FrameBatch { frames: c.to_vec() })),
+    }));
+    v
+}
+
+/// Calibrates `patient` on the fixture's first two seconds.
+pub async fn calibrate_on(app: &TestApp, patient: &str, rec: &Recording) -> pb::Calibration {
+    let window = rec.window(0.0, 2.0);
+    let reqs = calibrate_requests(patient, imu_frames(rec, window), 5);
+    app.client
+        .clone()
+        .calibrate(tokio_stream::iter(reqs))
+        .await
+        .expect("calibrate")
+        .into_inner()
+        .calibration
+        .unwrap()
+}
+
+pub fn session_start(patient: &str) -> pb::JointAnglesRequest {
+    pb::JointAnglesRequest {
+        msg: Some(pb::joint_angles_request::Msg::Start(pb::SessionStart {
+            patient_id: patient.into(),
+            label: "10 m walk".into(),
+            ..Default::default()
+        })),
+    }
+}
+
+pub fn frames_request(frames: Vec<pb::ImuFrame>) -> pb::JointAnglesRequest {
+    pb::JointAnglesRequest {
+        msg: Some(pb::joint_angles_request::Msg::Frames(pb::FrameBatch {
+            frames,
+        })),
+    }
+}
+
+/// Waits (bounded) until `f` holds; for state that another task writes.
+pub async fn eventually<F, Fut>(what: &str, mut f: F)
+where
+    F: FnMut() -> Fut,
+    Fut: std::future::Future<Output = bool>,
+{
+    for _ in 0..200 {
+        if f().await {
+            return;
+        }
+        tokio::time::sleep(std::time::Duration::from_millis(25)).await;
+    }
+    panic!("timed out waiting for {what}");
+}
+
+/// A TCP forwarder between a client and the server that a test can cut,
+/// as a network failure would: both sockets close at once.
+pub struct Proxy {
+    pub addr: std::net::SocketAddr,
+    conns: std::sync::Arc<std::sync::Mutex<Vec<JoinHandle<()>>>>,
+    accept: JoinHandle<()>,
+}
+
+impl Proxy {
+    pub async fn start(target: std::net::SocketAddr) -> Proxy {
+        let listener = tokio::net::TcpListener::bind("127.0.0.1:0").await.unwrap();
+        let addr = listener.local_addr().unwrap();
+        let conns = std::sync::Arc::new(std::sync::Mutex::new(Vec::new()));
+        let list = conns.clone();
+        let accept = tokio::spawn(async move {
+            while let Ok((mut inbound, _)) = listener.accept().await {
+                let conn = tokio::spawn(async move {
+                    if let Ok(mut outbound) = tokio::net::TcpStream::connect(target).await {
+                        let _ = tokio::io::copy_bidirectional(&mut inbound, &mut outbound).await;
+                    }
+                });
+                list.lock().unwrap().push(conn);
+            }
+        });
+        Proxy {
+            addr,
+            conns,
+            accept,
+        }
+    }
+
+    /// Drops every forwarded connection (new ones still go through).
+    pub fn cut(&self) {
+        for c in self.conns.lock().unwrap().drain(..) {
+            c.abort();
+        }
+    }
+
+    pub async fn client(&self) -> GaitServiceClient<Channel> {
+        let channel = Channel::from_shared(format!("http://{}", self.addr))
+            .unwrap()
+            .connect()
+            .await
+            .unwrap();
+        GaitServiceClient::new(channel)
+    }
+}
+
+impl Drop for Proxy {
+    fn drop(&mut self) {
+        self.accept.abort();
+        self.cut();
+    }
+}
