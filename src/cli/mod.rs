@@ -1,6 +1,7 @@
 //! The command line: argument parsing and the offline tools. Each command
 //! is a thin shell over the library; errors go to stderr with exit code 1.
 
+mod load;
 mod offline;
 mod server;
 
@@ -28,6 +29,8 @@ enum Command {
     Serve(server::ServeArgs),
     /// Run the database migrations and exit.
     Migrate(server::DatabaseArgs),
+    /// Load-test a running server over loopback (bounded in time and count).
+    Load(load::LoadArgs),
     /// Reproduce the seed's validation in simulation.
     #[command(subcommand)]
     Validate(offline::ValidateCommand),
@@ -42,6 +45,7 @@ pub fn main() -> ExitCode {
         Command::Validate(cmd) => offline::validate(cmd),
         Command::Serve(args) => server::serve(args),
         Command::Migrate(args) => server::migrate(args),
+        Command::Load(args) => load::load(args),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

@@ -57,8 +57,17 @@ pub fn init_logging(format: LogFormat) {
     };
 }
 
+/// The async runtime: one thread when the process may use one core only
+/// (pinned with taskset, say), where the work-stealing scheduler would
+/// cost without helping; otherwise one worker per core.
 pub fn runtime() -> Result<tokio::runtime::Runtime> {
-    tokio::runtime::Builder::new_multi_thread()
+    let cores = std::thread::available_parallelism().map_or(1, usize::from);
+    let mut builder = if cores == 1 {
+        tokio::runtime::Builder::new_current_thread()
+    } else {
+        tokio::runtime::Builder::new_multi_thread()
+    };
+    builder
         .enable_all()
         .build()
         .context("starting the async runtime")

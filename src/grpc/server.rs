@@ -15,7 +15,6 @@ use std::sync::Arc;
 use std::time::Duration;
 use tokio::net::TcpListener;
 use tokio::sync::watch;
-use tokio_stream::wrappers::TcpListenerStream;
 use tracing::info;
 
 /// Limits and timings of the service.
@@ -140,10 +139,18 @@ pub async fn serve(
         info!("every stream closed and saved");
     };
     tonic::transport::Server::builder()
+        .max_concurrent_streams(Some(4096))
+        // Larger flow-control windows: fewer WINDOW_UPDATE frames when many
+        // small messages share a connection.
+        .initial_connection_window_size(Some(8 * 1024 * 1024))
+        .initial_stream_window_size(Some(1024 * 1024))
         .add_service(health_service)
         .add_service(reflection)
         .add_service(service)
-        .serve_with_incoming_shutdown(TcpListenerStream::new(listener), sequence)
+        .serve_with_incoming_shutdown(
+            tonic::transport::server::TcpIncoming::from(listener).with_nodelay(Some(true)),
+            sequence,
+        )
         .await?;
     info!("gaitq stopped");
     Ok(())

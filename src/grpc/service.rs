@@ -285,6 +285,13 @@ fn calibration_error(e: CalibrationError) -> ServiceError {
     }
 }
 
+/// A number in [0, 1) that differs from session to session.
+fn spread(id: &str) -> f64 {
+    use std::hash::{BuildHasher, BuildHasherDefault, DefaultHasher};
+    let h = BuildHasherDefault::<DefaultHasher>::default().hash_one(id);
+    (h >> 11) as f64 / (1u64 << 53) as f64
+}
+
 /// How a stream ended.
 enum End {
     /// The client half-closed.
@@ -547,6 +554,10 @@ impl GaitService for GaitServiceImpl {
                 let _guard = guard;
                 let mut message_no = 1;
                 let mut last_checkpoint = Instant::now();
+                // Sessions that start together spread their first checkpoint
+                // over the interval instead of writing all at once.
+                let mut next_checkpoint = checkpoint_every.mul_f64(0.5 + spread(&record.session_id));
+                let mut checkpoint: Option<tokio::task::JoinHandle<Result<(), crate::storage::StorageError>>> = None;
                 let end = loop {
                     let msg = tokio::select! {
                         biased;
@@ -585,13 +596,27 @@ impl GaitService for GaitServiceImpl {
                     if tx.send(Ok(response)).await.is_err() {
                         break End::ClientGone("stopped reading responses".into());
                     }
-                    if last_checkpoint.elapsed() >= checkpoint_every {
-                        last_checkpoint = Instant::now();
-                        if let Err(e) = store.save_session(&record).await {
+                    // Checkpoint in the background, one at a time, so that a
+                    // slow write never holds up this stream's frames.
+                    if last_checkpoint.elapsed() >= next_checkpoint
+                        && checkpoint.as_ref().is_none_or(|h| h.is_finished())
+                    {
+                        // Finished already, so this does not wait.
+                        if let Some(h) = checkpoint.take()
+                            && let Ok(Err(e)) = h.await
+                        {
                             break End::Error(e.into());
                         }
+                        last_checkpoint = Instant::now();
+                        next_checkpoint = checkpoint_every;
+                        let (store, snapshot) = (store.clone(), record.clone());
+                        checkpoint = Some(tokio::spawn(async move { store.save_session(&snapshot).await }));
                     }
                 };
+                // The final save must not be overtaken by a checkpoint.
+                if let Some(h) = checkpoint.take() {
+                    let _ = h.await;
+                }
                 record.status = match end {
                     End::Completed => SessionStatus::Completed,
                     _ => SessionStatus::Interrupted,

@@ -1,0 +1,386 @@
+//! `gaitq load`: a bounded load generator for a running server (loopback).
+//!
+//! N concurrent sessions, each its own patient (calibrated first), send
+//! simulated gait at R Hz in messages of B frames (R = 0: as fast as the
+//! server takes them) for a fixed time or frame count, then half-close.
+//! Latency is from sending a message to receiving its angle batch.
+
+use crate::grpc::pb::{
+    self, gait_service_client::GaitServiceClient, joint_angles_response::Msg as Out,
+};
+use crate::sim::{SimOptions, simulate};
+use anyhow::{Context, Result, bail};
+use clap::Args;
+use std::collections::VecDeque;
+use std::sync::Arc;
+use std::sync::atomic::{AtomicU64, Ordering};
+use std::time::{Duration, Instant};
+use tokio::sync::{Mutex, mpsc};
+use tokio_stream::StreamExt;
+use tokio_stream::wrappers::ReceiverStream;
+use tonic::transport::Channel;
+
+#[derive(Debug, Args)]
+pub struct LoadArgs {
+    /// The server (loopback only).
+    #[arg(long, default_value = "http://127.0.0.1:50051")]
+    pub server: String,
+    /// Concurrent sessions.
+    #[arg(long, default_value_t = 1)]
+    pub streams: usize,
+    /// Frames per second per stream; 0 floods (as fast as the server takes them).
+    #[arg(long, default_value_t = 60.0)]
+    pub rate: f64,
+    /// Frames per message.
+    #[arg(long, default_value_t = 1)]
+    pub batch: usize,
+    /// How long to send, seconds (at most 600).
+    #[arg(long, default_value_t = 10.0)]
+    pub duration: f64,
+    /// Stop each stream after this many frames (0: no limit but the duration).
+    #[arg(long, default_value_t = 0)]
+    pub max_frames: u64,
+    /// HTTP/2 connections to spread the streams over (0: one per 100 streams).
+    #[arg(long, default_value_t = 0)]
+    pub connections: usize,
+    /// The server's process id, to report its CPU time and peak memory.
+    #[arg(long)]
+    pub server_pid: Option<u32>,
+    /// Patient id prefix.
+    #[arg(long, default_value = "load")]
+    pub patient_prefix: String,
+}
+
+#[derive(Default)]
+struct Totals {
+    frames: AtomicU64,
+    errors: AtomicU64,
+    rejected: AtomicU64,
+}
+
+/// Process CPU seconds (user + system) and peak resident memory (kB).
+fn process_usage(pid: u32) -> Option<(f64, u64)> {
+    let stat = std::fs::read_to_string(format!("/proc/{pid}/stat")).ok()?;
+    let after = &stat[stat.rfind(')')? + 2..];
+    let fields: Vec<&str> = after.split_whitespace().collect();
+    // Fields 14 and 15 of stat (utime, stime) are 11 and 12 after the name.
+    let ticks: f64 = fields.get(11)?.parse::<f64>().ok()? + fields.get(12)?.parse::<f64>().ok()?;
+    let status = std::fs::read_to_string(format!("/proc/{pid}/status")).ok()?;
+    let hwm = status
+        .lines()
+        .find(|l| l.starts_with("VmHWM:"))?
+        .split_whitespace()
+        .nth(1)?
+        .parse()
+        .ok()?;
+    Some((ticks / 100.0, hwm))
+}
+
+fn wire_frames() -> (Vec<pb::ImuFrame>, Vec<pb::ImuFrame>) {
+    let sim = simulate(&SimOptions {
+        duration_s: 12.0,
+        noise_deg: 0.5,
+        turn_deg_per_s: 10.0,
+        ..SimOptions::default()
+    });
+    let q = |q: &Option<crate::kinematics::Quat>| {
+        q.map(|q| pb::Quaternion {
+            w: q.w as f32,
+            x: q.i as f32,
+            y: q.j as f32,
+            z: q.k as f32,
+        })
+    };
+    let frames: Vec<pb::ImuFrame> = sim
+        .recording
+        .frames
+        .iter()
+        .enumerate()
+        .map(|(i, f)| {
+            let o = &f.orientations;
+            pb::ImuFrame {
+                seq: i as u64,
+                timestamp_us: 0,
+                pelvis: q(&o[0]),
+                left_thigh: q(&o[1]),
+                right_thigh: q(&o[2]),
+                left_shank: q(&o[3]),
+                right_shank: q(&o[4]),
+                left_foot: q(&o[5]),
+                right_foot: q(&o[6]),
+            }
+        })
+        .collect();
+    let npose = frames[..120].to_vec();
+    (npose, frames[120..].to_vec())
+}
+
+pub fn load(args: LoadArgs) -> Result<()> {
+    if !(args.server.starts_with("http://127.")
+        || args.server.starts_with("http://localhost")
+        || args.server.starts_with("http://[::1]"))
+    {
+        bail!(
+            "--server must be a loopback address (http://127.0.0.1:PORT): the load generator does not leave this machine"
+        );
+    }
+    if !(args.duration > 0.0 && args.duration <= 600.0) {
+        bail!("--duration must be in (0, 600] seconds");
+    }
+    if args.streams == 0 || args.batch == 0 || args.rate < 0.0 {
+        bail!("--streams and --batch must be positive, --rate not negative");
+    }
+    super::server::runtime()?.block_on(run(args))
+}
+
+async fn run(args: LoadArgs) -> Result<()> {
+    let connections = if args.connections == 0 {
+        args.streams.div_ceil(100)
+    } else {
+        args.connections
+    };
+    let mut channels = Vec::new();
+    for _ in 0..connections {
+        let ch = Channel::from_shared(args.server.clone())?
+            .initial_connection_window_size(8 * 1024 * 1024)
+            .initial_stream_window_size(1024 * 1024)
+            .connect()
+            .await
+            .with_context(|| format!("connecting to {}", args.server))?;
+        channels.push(ch);
+    }
+    let (npose, motion) = wire_frames();
+    let (npose, motion) = (Arc::new(npose), Arc::new(motion));
+
+    // Calibrate every stream's patient first (not measured).
+    let t = Instant::now();
+    let mut cals = tokio::task::JoinSet::new();
+    for i in 0..args.streams {
+        let mut client = GaitServiceClient::new(channels[i % connections].clone());
+        let patient = format!("{}-{i}", args.patient_prefix);
+        let npose = npose.clone();
+        cals.spawn(async move {
+            let mut reqs = vec![pb::CalibrateRequest {
+                msg: Some(pb::calibrate_request::Msg::Start(pb::CalibrationStart {
+                    patient_id: patient,
+                    ..Default::default()
+                })),
+            }];
+            reqs.push(pb::CalibrateRequest {
+                msg: Some(pb::calibrate_request::Msg::Frames(pb::FrameBatch {
+                    frames: npose.to_vec(),
+                })),
+            });
+            client.calibrate(tokio_stream::iter(reqs)).await.map(|_| ())
+        });
+    }
+    while let Some(r) = cals.join_next().await {
+        r?.context("calibrating a load patient")?;
+    }
+    eprintln!(
+        "calibrated {} patients in {:.2} s",
+        args.streams,
+        t.elapsed().as_secs_f64()
+    );
+
+    let totals = Arc::new(Totals::default());
+    let latencies = Arc::new(Mutex::new(Vec::<u32>::new()));
+    let usage_before = args.server_pid.and_then(process_usage);
+    let started = Instant::now();
+    let deadline = started + Duration::from_secs_f64(args.duration);
+    let mut tasks = tokio::task::JoinSet::new();
+    for i in 0..args.streams {
+        let client = GaitServiceClient::new(channels[i % connections].clone());
+        let patient = format!("{}-{i}", args.patient_prefix);
+        tasks.spawn(one_stream(
+            client,
+            patient,
+            motion.clone(),
+            args.rate,
+            args.batch,
+            args.max_frames,
+            deadline,
+            totals.clone(),
+            latencies.clone(),
+            // Spread the streams' phases over one send period.
+            Duration::from_secs_f64(if args.rate > 0.0 {
+                (i as f64 / args.streams as f64) * args.batch as f64 / args.rate
+            } else {
+                0.0
+            }),
+        ));
+    }
+    while let Some(r) = tasks.join_next().await {
+        if let Err(e) = r {
+            eprintln!("stream task failed: {e}");
+            totals.errors.fetch_add(1, Ordering::Relaxed);
+        }
+    }
+    let elapsed = started.elapsed().as_secs_f64();
+    let usage_after = args.server_pid.and_then(process_usage);
+
+    let mut lat = std::mem::take(&mut *latencies.lock().await);
+    lat.sort_unstable();
+    let pct = |p: f64| -> f64 {
+        if lat.is_empty() {
+            return f64::NAN;
+        }
+        let i = ((p * lat.len() as f64).ceil() as usize).clamp(1, lat.len()) - 1;
+        f64::from(lat[i]) / 1000.0
+    };
+    let frames = totals.frames.load(Ordering::Relaxed);
+    println!(
+        "load: {} streams, {} Hz, {} frames/message, {:.1} s, {} connection(s)",
+        args.streams,
+        if args.rate > 0.0 {
+            args.rate.to_string()
+        } else {
+            "flood".into()
+        },
+        args.batch,
+        elapsed,
+        connections
+    );
+    println!("  frames answered      {frames}");
+    println!(
+        "  throughput           {:.0} frames/s",
+        frames as f64 / elapsed
+    );
+    println!(
+        "  latency (ms)         p50 {:.3}   p99 {:.3}   p99.9 {:.3}   max {:.3}   ({} messages)",
+        pct(0.50),
+        pct(0.99),
+        pct(0.999),
+        pct(1.0),
+        lat.len()
+    );
+    println!(
+        "  errors               {}   rejected frames {}",
+        totals.errors.load(Ordering::Relaxed),
+        totals.rejected.load(Ordering::Relaxed)
+    );
+    match (usage_before, usage_after) {
+        (Some((c0, _)), Some((c1, hwm))) => println!(
+            "  server               CPU {:.2} s over {:.1} s ({:.0} % of one core), peak RSS {:.1} MiB",
+            c1 - c0,
+            elapsed,
+            100.0 * (c1 - c0) / elapsed,
+            hwm as f64 / 1024.0
+        ),
+        _ => println!("  server               (pass --server-pid to report its CPU and memory)"),
+    }
+    if totals.errors.load(Ordering::Relaxed) > 0 {
+        bail!("{} stream errors", totals.errors.load(Ordering::Relaxed));
+    }
+    Ok(())
+}
+
+#[allow(clippy::too_many_arguments)]
+async fn one_stream(
+    mut client: GaitServiceClient<Channel>,
+    patient: String,
+    motion: Arc<Vec<pb::ImuFrame>>,
+    rate: f64,
+    batch: usize,
+    max_frames: u64,
+    deadline: Instant,
+    totals: Arc<Totals>,
+    latencies: Arc<Mutex<Vec<u32>>>,
+    phase: Duration,
+) {
+    let (tx, rx) = mpsc::channel::<pb::JointAnglesRequest>(4);
+    let start = pb::JointAnglesRequest {
+        msg: Some(pb::joint_angles_request::Msg::Start(pb::SessionStart {
+            patient_id: patient,
+            label: "load".into(),
+            ..Default::default()
+        })),
+    };
+    if tx.send(start).await.is_err() {
+        totals.errors.fetch_add(1, Ordering::Relaxed);
+        return;
+    }
+    let mut responses = match client.compute_joint_angles(ReceiverStream::new(rx)).await {
+        Ok(r) => r.into_inner(),
+        Err(e) => {
+            eprintln!("open: {e}");
+            totals.errors.fetch_add(1, Ordering::Relaxed);
+            return;
+        }
+    };
+    let sent: Arc<std::sync::Mutex<VecDeque<Instant>>> = Arc::default();
+    let sent_tx = sent.clone();
+    let sender = tokio::spawn(async move {
+        tokio::time::sleep(phase).await;
+        let period = (rate > 0.0).then(|| Duration::from_secs_f64(batch as f64 / rate));
+        let mut ticker = period.map(|p| {
+            let mut i = tokio::time::interval(p);
+            i.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Burst);
+            i
+        });
+        let mut seq = 0u64;
+        while Instant::now() < deadline && (max_frames == 0 || seq < max_frames) {
+            if let Some(t) = ticker.as_mut() {
+                t.tick().await;
+            }
+            let n = if max_frames == 0 {
+                batch
+            } else {
+                batch.min((max_frames - seq) as usize)
+            };
+            let frames: Vec<pb::ImuFrame> = (0..n)
+                .map(|k| {
+                    let s = seq + k as u64;
+                    let mut f = motion[(s as usize) % motion.len()];
+                    f.seq = s + 1;
+                    f.timestamp_us = (s as i64) * 16_667;
+                    f
+                })
+                .collect();
+            seq += n as u64;
+            sent_tx.lock().unwrap().push_back(Instant::now());
+            let msg = pb::JointAnglesRequest {
+                msg: Some(pb::joint_angles_request::Msg::Frames(pb::FrameBatch {
+                    frames,
+                })),
+            };
+            if tx.send(msg).await.is_err() {
+                break;
+            }
+        }
+        // Dropping tx half-closes the stream.
+    });
+    let mut mine = Vec::new();
+    let mut ok = false;
+    while let Some(msg) = responses.next().await {
+        match msg {
+            Ok(pb::JointAnglesResponse {
+                msg: Some(Out::Angles(b)),
+            }) => {
+                let t0 = sent.lock().unwrap().pop_front();
+                if let Some(t0) = t0 {
+                    mine.push(t0.elapsed().as_micros().min(u128::from(u32::MAX)) as u32);
+                }
+                totals
+                    .frames
+                    .fetch_add(b.frames.len() as u64, Ordering::Relaxed);
+                totals
+                    .rejected
+                    .fetch_add(b.rejected.len() as u64, Ordering::Relaxed);
+            }
+            Ok(pb::JointAnglesResponse {
+                msg: Some(Out::Summary(_)),
+            }) => ok = true,
+            Ok(_) => {}
+            Err(e) => {
+                eprintln!("stream: {e}");
+                break;
+            }
+        }
+    }
+    let _ = sender.await;
+    if !ok {
+        totals.errors.fetch_add(1, Ordering::Relaxed);
+    }
+    latencies.lock().await.extend(mine);
+}
