@@ -196,3 +196,52 @@ fn validate_synthetic_reports_every_angle() {
         }
     }
 }
+
+#[test]
+fn serve_keeps_its_data_in_gaitq_db_and_stops_cleanly_on_sigterm() {
+    use std::io::{BufRead, BufReader};
+    let dir = tmp("serve-cwd");
+    std::fs::create_dir_all(&dir).unwrap();
+    let _ = std::fs::remove_file(dir.join("gaitq.db"));
+    let mut child = Command::new(env!("CARGO_BIN_EXE_gaitq"))
+        .arg("serve")
+        .current_dir(&dir)
+        .env("GAITQ_LISTEN", "127.0.0.1:0")
+        .env_remove("GAITQ_DATABASE_URL")
+        .env("RUST_LOG", "info")
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .unwrap();
+    let mut lines = BufReader::new(child.stderr.take().unwrap()).lines();
+    let serving = lines
+        .by_ref()
+        .map_while(Result::ok)
+        .find(|l| l.contains("gaitq serving"));
+    assert!(serving.is_some(), "the server did not come up");
+    assert!(
+        dir.join("gaitq.db").exists(),
+        "./gaitq.db is the default database"
+    );
+    let killed = Command::new("kill")
+        .args(["-TERM", &child.id().to_string()])
+        .status()
+        .unwrap();
+    assert!(killed.success());
+    let rest: Vec<String> = lines.map_while(Result::ok).collect();
+    let status = child.wait().unwrap();
+    assert!(status.success(), "exit {status:?}: {rest:?}");
+    assert!(rest.iter().any(|l| l.contains("gaitq stopped")), "{rest:?}");
+}
+
+#[test]
+fn migrate_creates_the_schema_and_refuses_unknown_urls() {
+    let db = tmp("migrate.db");
+    let _ = std::fs::remove_file(&db);
+    let url = format!("sqlite://{}", db.display());
+    let o = gaitq(&["migrate", "--database", &url]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    assert!(db.exists());
+    let o = gaitq(&["migrate", "--database", "mysql://x"]);
+    assert_eq!(o.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&o.stderr).contains("unsupported database URL"));
+}

@@ -830,7 +830,38 @@ async fn health_and_reflection_answer(b: Backend) {
     app.finish().await;
 }
 
+async fn concurrent_calibrations_get_distinct_versions(b: Backend) {
+    let Some(app) = spawn_app(b).await else {
+        return;
+    };
+    let rec = fixture(FIXTURE);
+    let mut tasks = Vec::new();
+    for _ in 0..6 {
+        let client = app.client.clone();
+        let reqs = calibrate_requests("p-race", imu_frames(&rec, rec.window(0.0, 2.0)), 40);
+        tasks.push(tokio::spawn(async move {
+            client.clone().calibrate(tokio_stream::iter(reqs)).await
+        }));
+    }
+    let mut versions = Vec::new();
+    for t in tasks {
+        versions.push(
+            t.await
+                .unwrap()
+                .unwrap()
+                .into_inner()
+                .calibration
+                .unwrap()
+                .version,
+        );
+    }
+    versions.sort();
+    assert_eq!(versions, [1, 2, 3, 4, 5, 6]);
+    app.finish().await;
+}
+
 both_backends!(
+    concurrent_calibrations_get_distinct_versions,
     calibration_is_stored_and_read_back,
     angles_through_the_wire_equal_the_offline_pipeline,
     frame_rules_reject_count_and_go_on,
