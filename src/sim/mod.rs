@@ -8,10 +8,10 @@
 //! `q_SB` (`q_GS = q_GB ⊗ q_SB*`) and adds orientation noise.
 
 pub mod goniometer;
-mod motion;
+pub mod motion;
 mod rng;
 
-pub use motion::Motion;
+pub use motion::{Motion, Pose};
 pub use rng::Rng;
 
 use crate::formats::Recording;

@@ -162,3 +162,72 @@ fn a_missing_sensor_drops_only_the_joints_that_need_it() {
         assert!((0..3).all(|k| (a[k] - b[k]).abs() < EXACT));
     }
 }
+
+#[test]
+fn a_declared_reference_pose_makes_the_calibration_angles_come_out_as_declared() {
+    use gaitq::kinematics::calibration::ReferencePose;
+    use gaitq::kinematics::{Calibration, CalibrationOptions, SensorFrame, Solver};
+    use gaitq::sim::{Pose, segment_orientations};
+    // A patient who cannot straighten the right knee (25°) and stands with
+    // the left hip 10° flexed and 5° adducted.
+    let mut held = Pose::default();
+    held.joints[3] = [25.0, 0.0, 0.0];
+    held.joints[0] = [10.0, 5.0, 0.0];
+    let mut rng = Rng::new(5);
+    let mounts: Vec<Quat> = (0..7)
+        .map(|i| {
+            if i == 0 {
+                gaitq::sim::pelvis_mount(0.3, 0.1, 0.0)
+            } else {
+                rng.rotation()
+            }
+        })
+        .collect();
+    let frame_of = |pose: &Pose| {
+        let seg = segment_orientations(1.0, pose);
+        SensorFrame {
+            orientations: std::array::from_fn(|i| Some(seg[i] * mounts[i].inverse())),
+        }
+    };
+    let window = vec![frame_of(&held); 30];
+    let declared = ReferencePose {
+        joints: held.joints,
+    };
+    let with = Calibration::n_pose(
+        &window,
+        &CalibrationOptions {
+            reference_pose: declared,
+            ..Default::default()
+        },
+    )
+    .unwrap();
+    let without = Calibration::n_pose(&window, &CalibrationOptions::default()).unwrap();
+    let at_cal = Solver::new(&with).joint_angles(&window[0]);
+    for j in 0..6 {
+        let (a, b) = (at_cal.joints[j].unwrap(), held.joints[j]);
+        assert!(
+            (0..3).all(|k| (a[k] - b[k]).abs() < 1e-9),
+            "joint {j}: {a:?} vs {b:?}"
+        );
+    }
+    // Later motion is measured from the true zero with the declaration, and
+    // off by the held pose without it.
+    let mut moved = held;
+    moved.joints[3] = [60.0, 2.0, -3.0];
+    let f = frame_of(&moved);
+    let right = Solver::new(&with).joint_angles(&f).joints[3].unwrap();
+    assert!(
+        (0..3).all(|k| (right[k] - moved.joints[3][k]).abs() < 1e-9),
+        "{right:?}"
+    );
+    let mut flexed = held;
+    flexed.joints[3] = [60.0, 0.0, 0.0];
+    let naive = Solver::new(&without)
+        .joint_angles(&frame_of(&flexed))
+        .joints[3]
+        .unwrap();
+    assert!(
+        (naive[0] - 35.0).abs() < 1e-9,
+        "the N-pose assumption reads 60 − 25 = 35°: {naive:?}"
+    );
+}
