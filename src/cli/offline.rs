@@ -63,7 +63,8 @@ impl CalibrationArgs {
 
 #[derive(Debug, Args)]
 pub struct AnglesArgs {
-    /// The recording (CSV: time_s, then <segment>_w,_x,_y,_z).
+    /// The recording: gaitq CSV, an OpenSim .sto, an Xsens .mvnx, or a folder
+    /// of Xsens MT Manager exports with its mapping.
     pub input: PathBuf,
     /// Where to write the angles CSV.
     #[arg(short, long)]
@@ -73,7 +74,11 @@ pub struct AnglesArgs {
 }
 
 pub fn angles(args: AnglesArgs) -> Result<()> {
-    let rec = formats::read_recording(&args.input)?;
+    let (rec, report) = formats::import(&args.input)?;
+    eprintln!("{}: {}", args.input.display(), report.format);
+    for note in &report.notes {
+        eprintln!("  {note}");
+    }
     if rec.is_empty() {
         bail!("{}: the recording holds no frames", args.input.display());
     }

@@ -4,7 +4,14 @@
 //! names the source, the line and the column. Writers take any `Write`.
 
 pub mod angles_csv;
+pub mod imu_names;
+pub mod mot;
+pub mod mvnx;
 pub mod recording_csv;
+pub mod sto;
+pub mod xsens;
+
+pub use xsens::ImportReport;
 
 use crate::kinematics::SensorFrame;
 use std::fmt;
@@ -115,7 +122,40 @@ pub(crate) fn open(path: &std::path::Path) -> Result<std::io::BufReader<std::fs:
 
 /// Reads a recording from a file, choosing the format from the path.
 pub fn read_recording(path: &std::path::Path) -> Result<Recording, ReadError> {
-    recording_csv::read(open(path)?, &path.display().to_string())
+    import(path).map(|(rec, _)| rec)
+}
+
+/// Reads any supported recording: a folder of Xsens MT Manager exports, an
+/// OpenSim `.sto`, an Xsens `.mvnx`, or gaitq's CSV.
+pub fn import(path: &std::path::Path) -> Result<(Recording, ImportReport), ReadError> {
+    let name = path.display().to_string();
+    if path.is_dir() {
+        return xsens::read_folder(path);
+    }
+    match path
+        .extension()
+        .and_then(|e| e.to_str())
+        .map(str::to_ascii_lowercase)
+        .as_deref()
+    {
+        Some("sto") => sto::read(open(path)?, &name),
+        Some("mvnx") => {
+            let text = std::fs::read_to_string(path).map_err(|source| ReadError::Io {
+                source_name: name.clone(),
+                source,
+            })?;
+            mvnx::read(&text, &name)
+        }
+        _ => {
+            let rec = recording_csv::read(open(path)?, &name)?;
+            let report = ImportReport {
+                format: "gaitq-csv",
+                rate_hz: rec.rate_hz(),
+                notes: vec![format!("{} frames", rec.len())],
+            };
+            Ok((rec, report))
+        }
+    }
 }
 
 /// Reads an angles CSV file.

@@ -2,6 +2,7 @@
 
 mod app;
 mod cli;
+mod formats;
 mod invariance;
 mod service;
 mod support;
