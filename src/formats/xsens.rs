@@ -76,9 +76,7 @@ pub fn read_mapping(dir: &Path) -> Result<Mapping, ReadError> {
     ))
 }
 
-fn read_opensense_mapping(
-    path: &Path,
-) -> Result<Mapping, ReadError> {
+fn read_opensense_mapping(path: &Path) -> Result<Mapping, ReadError> {
     use quick_xml::events::Event;
     let text = std::fs::read_to_string(path).map_err(|source| ReadError::Io {
         source_name: path.display().to_string(),

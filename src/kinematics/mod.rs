@@ -20,6 +20,7 @@
 //! - [`metrics`]: RMSE and CMC (seed eqs. 15–19).
 
 pub mod calibration;
+pub mod gait;
 pub mod mean;
 pub mod metrics;
 pub mod rotation;

@@ -3,6 +3,7 @@
 mod app;
 mod cli;
 mod formats;
+mod gait;
 mod invariance;
 mod service;
 mod support;

@@ -1,0 +1,380 @@
+//! Gait analytics from segment orientations and joint angles: events,
+//! strides, cadence, stance, gait-cycle curves, symmetry; and repetition
+//! counting for exercises that are not walking. Pure: no I/O.
+//!
+//! Events come from the shank's sagittal angular velocity `ω` (about its
+//! lateral `Z_B` axis, positive when the distal end swings forward),
+//! derived from consecutive orientations: `ω_B = log(q(t−h)* ⊗ q(t+h)) / 2h`.
+//! After light smoothing (a 5-sample moving average):
+//! - mid-swing is a peak of `ω` above 40 % of the recording's 99th
+//!   percentile, at least 0.5 s after the previous one;
+//! - initial contact is the minimum of `ω` in the 0.4 s after mid-swing;
+//! - toe-off is the minimum of `ω` in the 0.4 s before mid-swing.
+//!
+//! Each event time is then refined to the vertex of a least-squares parabola
+//! through the unsmoothed samples around it. (Aminian et al. 2002; Salarian
+//! et al. 2004.)
+
+use super::{AngleKind, FrameAngles, Joint, JointKind, Quat, Side};
+
+/// Sagittal angular velocity (rad/s) of a segment at every sample; `None`
+/// where a neighbour is missing.
+pub fn sagittal_angular_velocity(times: &[f64], q: &[Option<Quat>]) -> Vec<Option<f64>> {
+    let n = q.len();
+    (0..n)
+        .map(|i| {
+            let (a, b) = (i.checked_sub(1)?, i + 1);
+            if b >= n {
+                return None;
+            }
+            let (qa, qb) = (q[a]?, q[b]?);
+            let dt = times[b] - times[a];
+            (dt > 0.0).then(|| (qa.inverse() * qb).scaled_axis().z / dt)
+        })
+        .collect()
+}
+
+fn smooth(x: &[Option<f64>]) -> Vec<Option<f64>> {
+    (0..x.len())
+        .map(|i| {
+            let lo = i.saturating_sub(2);
+            let hi = (i + 3).min(x.len());
+            let w: Vec<f64> = x[lo..hi].iter().flatten().copied().collect();
+            (x[i].is_some() && !w.is_empty()).then(|| w.iter().sum::<f64>() / w.len() as f64)
+        })
+        .collect()
+}
+
+/// Sub-sample position of an extremum near `i`: the vertex of a
+/// least-squares parabola through the raw samples within ±50 ms, which
+/// averages the noise of a single sample out.
+fn refine(times: &[f64], x: &[Option<f64>], i: usize) -> f64 {
+    let dt = if i + 1 < times.len() {
+        times[i + 1] - times[i]
+    } else {
+        times[i] - times[i.saturating_sub(1)]
+    };
+    let half = ((0.05 / dt).round() as usize).max(1);
+    let (lo, hi) = (i.saturating_sub(half), (i + half + 1).min(x.len()));
+    // Fit v = a u² + b u + c with u = t − t_i.
+    let mut m = nalgebra::Matrix3::<f64>::zeros();
+    let mut r = nalgebra::Vector3::<f64>::zeros();
+    for k in lo..hi {
+        let Some(v) = x[k] else { continue };
+        let u = times[k] - times[i];
+        let basis = nalgebra::Vector3::new(u * u, u, 1.0);
+        m += basis * basis.transpose();
+        r += basis * v;
+    }
+    match m.lu().solve(&r) {
+        Some(p) if p[0].abs() > 1e-12 => {
+            let vertex = -p[1] / (2.0 * p[0]);
+            times[i] + vertex.clamp(times[lo] - times[i], times[hi - 1] - times[i])
+        }
+        _ => times[i],
+    }
+}
+
+/// One side's events, in seconds.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct SideEvents {
+    pub initial_contacts: Vec<f64>,
+    pub toe_offs: Vec<f64>,
+    pub mid_swings: Vec<f64>,
+}
+
+/// Finds the events in one shank's sagittal angular velocity.
+pub fn detect_events(times: &[f64], omega: &[Option<f64>]) -> SideEvents {
+    let w = smooth(omega);
+    let mut sorted: Vec<f64> = w.iter().flatten().copied().collect();
+    if sorted.len() < 10 {
+        return SideEvents::default();
+    }
+    sorted.sort_by(f64::total_cmp);
+    let p99 = sorted[(sorted.len() as f64 * 0.99) as usize - 1];
+    let threshold = 0.4 * p99;
+    let at = |i: usize| w[i].unwrap_or(f64::NAN);
+    let index_after = |t: f64| times.partition_point(|&x| x < t);
+    let mut events = SideEvents::default();
+    let mut last_peak = f64::NEG_INFINITY;
+    for i in 1..w.len().saturating_sub(1) {
+        let (Some(a), Some(b), Some(c)) = (w[i - 1], w[i], w[i + 1]) else {
+            continue;
+        };
+        if !(b > threshold && b >= a && b > c && times[i] - last_peak >= 0.5) {
+            continue;
+        }
+        last_peak = times[i];
+        events.mid_swings.push(refine(times, omega, i));
+        let argmin = |range: std::ops::Range<usize>| {
+            range
+                .filter(|&k| w[k].is_some())
+                .min_by(|&x, &y| at(x).total_cmp(&at(y)))
+        };
+        let before = index_after(times[i] - 0.4)..i;
+        let after = i + 1..index_after(times[i] + 0.4).min(w.len());
+        if let Some(k) = argmin(before).filter(|&k| k > 0 && k + 1 < w.len()) {
+            events.toe_offs.push(refine(times, omega, k));
+        }
+        if let Some(k) = argmin(after).filter(|&k| k + 1 < w.len()) {
+            events.initial_contacts.push(refine(times, omega, k));
+        }
+    }
+    events
+}
+
+/// Mean and standard deviation.
+fn mean_sd(x: &[f64]) -> (f64, f64) {
+    let n = x.len() as f64;
+    let m = x.iter().sum::<f64>() / n;
+    let v = if x.len() > 1 {
+        x.iter().map(|v| (v - m).powi(2)).sum::<f64>() / (n - 1.0)
+    } else {
+        0.0
+    };
+    (m, v.sqrt())
+}
+
+/// One side's stride figures and cycle curves.
+#[derive(Clone, Debug, PartialEq)]
+pub struct SideGait {
+    pub side: Side,
+    pub events: SideEvents,
+    pub strides: usize,
+    pub stride_time_mean_s: f64,
+    /// Coefficient of variation of stride time, percent.
+    pub stride_time_cv_pct: f64,
+    /// Stance as a fraction of the stride.
+    pub stance_fraction: f64,
+    /// Per joint of this side (hip, knee, ankle) and angle: mean and SD
+    /// over strides at 0, 1, …, 100 % of the cycle.
+    pub cycle_mean: [[[f64; 101]; 3]; 3],
+    pub cycle_sd: [[[f64; 101]; 3]; 3],
+}
+
+/// The gait analysis of a recording.
+#[derive(Clone, Debug, PartialEq)]
+pub struct GaitAnalysis {
+    pub left: SideGait,
+    pub right: SideGait,
+    /// Steps per minute (two per stride).
+    pub cadence_steps_per_min: f64,
+    /// Per joint kind (hip, knee, ankle) and angle: the symmetry index of
+    /// range of motion of the mean cycle, `100·|L−R| / ((L+R)/2)` percent.
+    pub rom_symmetry_pct: [[f64; 3]; 3],
+}
+
+fn interpolate(times: &[f64], values: &[Option<f64>], t: f64) -> Option<f64> {
+    let i = times.partition_point(|&x| x < t);
+    if i == 0 || i >= times.len() {
+        // Only an exact hit on the first or past the last sample.
+        return if i < times.len() && (times[i] - t).abs() < 1e-12 {
+            values[i]
+        } else {
+            None
+        };
+    }
+    let (t0, t1) = (times[i - 1], times[i]);
+    let (v0, v1) = (values[i - 1]?, values[i]?);
+    Some(v0 + (v1 - v0) * (t - t0) / (t1 - t0))
+}
+
+fn side_gait(
+    side: Side,
+    events: SideEvents,
+    times: &[f64],
+    angles: &[FrameAngles],
+) -> Option<SideGait> {
+    let ic = &events.initial_contacts;
+    if ic.len() < 2 {
+        return None;
+    }
+    let strides: Vec<(f64, f64)> = ic
+        .windows(2)
+        .map(|w| (w[0], w[1]))
+        .filter(|(a, b)| b - a < 2.5)
+        .collect();
+    if strides.is_empty() {
+        return None;
+    }
+    let durations: Vec<f64> = strides.iter().map(|(a, b)| b - a).collect();
+    let (mean, sd) = mean_sd(&durations);
+    let stance: Vec<f64> = strides
+        .iter()
+        .filter_map(|&(a, b)| {
+            let to = events.toe_offs.iter().find(|&&t| t > a && t < b)?;
+            Some((to - a) / (b - a))
+        })
+        .collect();
+    let mut cycle_mean = [[[0.0; 101]; 3]; 3];
+    let mut cycle_sd = [[[0.0; 101]; 3]; 3];
+    for (jk, kind) in [JointKind::Hip, JointKind::Knee, JointKind::Ankle]
+        .into_iter()
+        .enumerate()
+    {
+        let joint = Joint::new(side, kind);
+        for angle in AngleKind::ALL {
+            let k = angle.index();
+            let series: Vec<Option<f64>> =
+                angles.iter().map(|f| f.get(joint).map(|a| a[k])).collect();
+            let curves: Vec<[f64; 101]> = strides
+                .iter()
+                .filter_map(|&(a, b)| {
+                    let mut c = [0.0; 101];
+                    for (p, v) in c.iter_mut().enumerate() {
+                        *v = interpolate(times, &series, a + (b - a) * p as f64 / 100.0)?;
+                    }
+                    Some(c)
+                })
+                .collect();
+            if curves.is_empty() {
+                continue;
+            }
+            for p in 0..101 {
+                let at: Vec<f64> = curves.iter().map(|c| c[p]).collect();
+                let (m, s) = mean_sd(&at);
+                cycle_mean[jk][k][p] = m;
+                cycle_sd[jk][k][p] = s;
+            }
+        }
+    }
+    Some(SideGait {
+        side,
+        strides: strides.len(),
+        stride_time_mean_s: mean,
+        stride_time_cv_pct: 100.0 * sd / mean,
+        stance_fraction: if stance.is_empty() {
+            f64::NAN
+        } else {
+            mean_sd(&stance).0
+        },
+        cycle_mean,
+        cycle_sd,
+        events,
+    })
+}
+
+/// Analyses walking: `shanks` are the left and right shank `q_GB` series.
+/// `None` when either side has fewer than two strides (not walking).
+pub fn analyze(
+    times: &[f64],
+    shanks: [&[Option<Quat>]; 2],
+    angles: &[FrameAngles],
+) -> Option<GaitAnalysis> {
+    let left = side_gait(
+        Side::Left,
+        detect_events(times, &sagittal_angular_velocity(times, shanks[0])),
+        times,
+        angles,
+    )?;
+    let right = side_gait(
+        Side::Right,
+        detect_events(times, &sagittal_angular_velocity(times, shanks[1])),
+        times,
+        angles,
+    )?;
+    let stride = (left.stride_time_mean_s * left.strides as f64
+        + right.stride_time_mean_s * right.strides as f64)
+        / (left.strides + right.strides) as f64;
+    let mut rom_symmetry_pct = [[0.0; 3]; 3];
+    for (j, row) in rom_symmetry_pct.iter_mut().enumerate() {
+        for (k, v) in row.iter_mut().enumerate() {
+            let rom = |c: &[f64; 101]| {
+                c.iter().cloned().fold(f64::MIN, f64::max)
+                    - c.iter().cloned().fold(f64::MAX, f64::min)
+            };
+            let (l, r) = (rom(&left.cycle_mean[j][k]), rom(&right.cycle_mean[j][k]));
+            *v = if l + r > 0.0 {
+                100.0 * (l - r).abs() / ((l + r) / 2.0)
+            } else {
+                0.0
+            };
+        }
+    }
+    Some(GaitAnalysis {
+        cadence_steps_per_min: 120.0 / stride,
+        left,
+        right,
+        rom_symmetry_pct,
+    })
+}
+
+/// Repetitions of an exercise in a joint angle (degrees): rises above 60 %
+/// of its range after having been below 30 % (hysteresis against noise).
+/// Fewer than 10° of range counts nothing.
+pub fn count_repetitions(angle: &[f64]) -> usize {
+    let (lo, hi) = angle
+        .iter()
+        .fold((f64::MAX, f64::MIN), |(a, b), &x| (a.min(x), b.max(x)));
+    let range = hi - lo;
+    // An empty series has range −∞; NaN never reaches 10.
+    if range.is_nan() || range < 10.0 {
+        return 0;
+    }
+    let (up, down) = (lo + 0.6 * (hi - lo), lo + 0.3 * (hi - lo));
+    let (mut armed, mut count) = (true, 0);
+    for &x in angle {
+        if armed && x > up {
+            count += 1;
+            armed = false;
+        } else if x < down {
+            armed = true;
+        }
+    }
+    count
+}
+
+/// The exercise's dominant angle: the hip or knee flexion (either side)
+/// with the largest range, in `Joint::ALL` index; and its repetitions.
+pub fn repetitions(angles: &[FrameAngles]) -> Option<(Joint, usize)> {
+    let mut best: Option<(Joint, f64, Vec<f64>)> = None;
+    for joint in Joint::ALL
+        .into_iter()
+        .filter(|j| j.kind != JointKind::Ankle)
+    {
+        let x: Vec<f64> = angles
+            .iter()
+            .filter_map(|f| f.get(joint).map(|a| a[0]))
+            .collect();
+        let range =
+            x.iter().cloned().fold(f64::MIN, f64::max) - x.iter().cloned().fold(f64::MAX, f64::min);
+        if best.as_ref().is_none_or(|b| range > b.1) {
+            best = Some((joint, range, x));
+        }
+    }
+    best.map(|(j, _, x)| (j, count_repetitions(&x)))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn counts_repetitions_with_hysteresis() {
+        let x: Vec<f64> = (0..1000)
+            .map(|i| 45.0 - 45.0 * (i as f64 * 0.0314159 * 2.0).cos())
+            .collect();
+        // 1000 samples of a 100-sample period: 10 repetitions.
+        assert_eq!(count_repetitions(&x), 10);
+        let mut noisy = x.clone();
+        for (i, v) in noisy.iter_mut().enumerate() {
+            *v += if i % 2 == 0 { 3.0 } else { -3.0 };
+        }
+        assert_eq!(count_repetitions(&noisy), 10);
+        assert_eq!(count_repetitions(&[1.0, 2.0, 1.5]), 0);
+    }
+
+    #[test]
+    fn angular_velocity_of_a_steady_rotation() {
+        use super::super::Axis;
+        use super::super::rotation::elementary;
+        let times: Vec<f64> = (0..50).map(|i| i as f64 * 0.01).collect();
+        let q: Vec<Option<Quat>> = times
+            .iter()
+            .map(|t| Some(elementary(Axis::Z, 2.0 * t)))
+            .collect();
+        let w = sagittal_angular_velocity(&times, &q);
+        assert_eq!(w[0], None);
+        assert!(w[1..49].iter().all(|x| (x.unwrap() - 2.0).abs() < 1e-9));
+    }
+}
