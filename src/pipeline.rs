@@ -47,3 +47,89 @@ pub fn solve_recording(
         },
     ))
 }
+
+/// One angle's agreement between two angle series.
+#[derive(Clone, Debug, PartialEq)]
+pub struct AngleComparison {
+    pub column: String,
+    /// Frames on the common time base where both have the angle.
+    pub frames: usize,
+    pub rmse: f64,
+    /// Mean of `b − a`.
+    pub bias: f64,
+    /// Kadaba's CMC with the overlap split into the requested cycles.
+    pub cmc: Option<f64>,
+}
+
+/// Compares `b` against `a` on `a`'s time stamps inside their common time
+/// span, `b` linearly interpolated; the span is cut into `cycles` equal
+/// parts for the CMC (the seed's §4.2 workflow).
+pub fn compare(a: &AngleSeries, b: &AngleSeries, cycles: usize) -> Vec<AngleComparison> {
+    use crate::kinematics::metrics::{cmc, rmse};
+    use crate::kinematics::{AngleKind, Joint};
+    let (Some(&a0), Some(&a1), Some(&b0), Some(&b1)) = (
+        a.times.first(),
+        a.times.last(),
+        b.times.first(),
+        b.times.last(),
+    ) else {
+        return Vec::new();
+    };
+    let (lo, hi) = (a0.max(b0), a1.min(b1));
+    let mut out = Vec::new();
+    for joint in Joint::ALL {
+        for kind in AngleKind::ALL {
+            let bv = b.column(joint, kind);
+            let mut pairs: Vec<(f64, f64, f64)> = Vec::new();
+            for (t, av) in a.times.iter().zip(a.column(joint, kind)) {
+                if *t < lo || *t > hi {
+                    continue;
+                }
+                let i = b.times.partition_point(|&x| x < *t);
+                let v = if i < b.times.len() && b.times[i] == *t {
+                    bv[i]
+                } else if i > 0 && i < b.times.len() {
+                    match (bv[i - 1], bv[i]) {
+                        (Some(p), Some(q)) => {
+                            Some(p + (q - p) * (t - b.times[i - 1]) / (b.times[i] - b.times[i - 1]))
+                        }
+                        _ => None,
+                    }
+                } else {
+                    None
+                };
+                if let (Some(x), Some(y)) = (av, v) {
+                    pairs.push((*t, x, y));
+                }
+            }
+            if pairs.is_empty() {
+                continue;
+            }
+            let xs: Vec<f64> = pairs.iter().map(|p| p.1).collect();
+            let ys: Vec<f64> = pairs.iter().map(|p| p.2).collect();
+            let n = cycles.max(1);
+            let per = pairs.len() / n;
+            let cmc_value = (per >= 2)
+                .then(|| {
+                    let split: Vec<Vec<Vec<f64>>> = (0..n)
+                        .map(|g| {
+                            vec![
+                                xs[g * per..(g + 1) * per].to_vec(),
+                                ys[g * per..(g + 1) * per].to_vec(),
+                            ]
+                        })
+                        .collect();
+                    cmc(&split).ok()
+                })
+                .flatten();
+            out.push(AngleComparison {
+                column: joint.angle_column(kind),
+                frames: pairs.len(),
+                rmse: rmse(&xs, &ys).unwrap_or(f64::NAN),
+                bias: ys.iter().zip(&xs).map(|(y, x)| y - x).sum::<f64>() / xs.len() as f64,
+                cmc: cmc_value,
+            });
+        }
+    }
+    out
+}

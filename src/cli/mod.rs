@@ -25,6 +25,8 @@ enum Command {
     Angles(offline::AnglesArgs),
     /// Write a synthetic seven-IMU recording and its ground-truth angles.
     Simulate(offline::SimulateArgs),
+    /// RMSE, bias and CMC per angle between two angle files (resampled to a common time base).
+    Compare(offline::CompareArgs),
     /// Run the gRPC service (migrates the database first).
     Serve(server::ServeArgs),
     /// Run the database migrations and exit.
@@ -43,6 +45,7 @@ pub fn main() -> ExitCode {
         Command::Angles(args) => offline::angles(args),
         Command::Simulate(args) => offline::simulate(args),
         Command::Validate(cmd) => offline::validate(cmd),
+        Command::Compare(args) => offline::compare(args),
         Command::Serve(args) => server::serve(args),
         Command::Migrate(args) => server::migrate(args),
         Command::Load(args) => load::load(args),

@@ -245,3 +245,56 @@ fn migrate_creates_the_schema_and_refuses_unknown_urls() {
     assert_eq!(o.status.code(), Some(2));
     assert!(String::from_utf8_lossy(&o.stderr).contains("unsupported database URL"));
 }
+
+#[test]
+fn compare_reports_rmse_and_cmc_per_angle_on_a_common_time_base() {
+    // gaitq at 60 Hz against the simulator's truth at 100 Hz of the same motion.
+    let (rec, truth) = (tmp("cmp.csv"), tmp("cmp-truth.csv"));
+    let (rec100, truth100) = (tmp("cmp100.csv"), tmp("cmp100-truth.csv"));
+    for (r, t, rate) in [(&rec, &truth, "60"), (&rec100, &truth100, "100")] {
+        let o = gaitq(&[
+            "simulate",
+            "--rate",
+            rate,
+            "--noise-deg",
+            "0.5",
+            "-o",
+            r.to_str().unwrap(),
+            "--truth",
+            t.to_str().unwrap(),
+        ]);
+        assert!(o.status.success());
+    }
+    let (_, _) = angles_of(&rec, &tmp("cmp-angles.csv"));
+    let o = gaitq(&[
+        "compare",
+        truth100.to_str().unwrap(),
+        tmp("cmp-angles.csv").to_str().unwrap(),
+        "--cycles",
+        "5",
+    ]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let out = String::from_utf8_lossy(&o.stdout);
+    let rows: Vec<Vec<&str>> = out
+        .lines()
+        .skip(2)
+        .map(|l| l.split_whitespace().collect())
+        .collect();
+    assert_eq!(rows.len(), 18, "{out}");
+    for r in &rows {
+        let (rmse, cmc): (f64, f64) = (r[2].parse().unwrap(), r[4].parse().unwrap());
+        assert!(rmse > 0.3 && rmse < 1.0, "{r:?}");
+        if r[0].ends_with("flexion") && !r[0].contains("ankle") {
+            assert!(cmc > 0.99, "{r:?}");
+        }
+    }
+    // A file against itself: RMSE 0, CMC 1.
+    let o = gaitq(&["compare", truth.to_str().unwrap(), truth.to_str().unwrap()]);
+    let out = String::from_utf8_lossy(&o.stdout);
+    let knee = out
+        .lines()
+        .find(|l| l.contains("right_knee_flexion"))
+        .unwrap();
+    let v: Vec<&str> = knee.split_whitespace().collect();
+    assert_eq!((v[2], v[3], v[4]), ("0.000", "0.000", "1.000"), "{knee}");
+}
