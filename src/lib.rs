@@ -6,11 +6,13 @@
 //! - [`formats`]: recording and angle files in and out.
 //! - [`sim`]: synthetic recordings with known angles, and the goniometer experiment.
 pub mod cli;
+pub mod client;
 pub mod clock;
 pub mod formats;
 pub mod grpc;
 pub mod kinematics;
 pub mod pipeline;
+pub mod report;
 pub mod session;
 pub mod sim;
 pub mod storage;

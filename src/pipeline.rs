@@ -133,3 +133,41 @@ pub fn compare(a: &AngleSeries, b: &AngleSeries, cycles: usize) -> Vec<AngleComp
     }
     out
 }
+
+/// A recording's angles and, when it is walking, its gait analysis
+/// (otherwise the repetitions of its dominant joint).
+pub struct Analysis {
+    pub calibration: Calibration,
+    pub angles: AngleSeries,
+    pub gait: Option<crate::kinematics::gait::GaitAnalysis>,
+    pub repetitions: Option<(crate::kinematics::Joint, usize)>,
+}
+
+pub fn analyze_recording(
+    rec: &Recording,
+    window: Window,
+    options: &CalibrationOptions,
+) -> Result<Analysis, CalibrationError> {
+    use crate::kinematics::Segment;
+    let (calibration, angles) = solve_recording(rec, window, options)?;
+    let solver = Solver::new(&calibration);
+    let shank = |s: Segment| -> Vec<_> {
+        rec.frames
+            .iter()
+            .map(|f| f.orientations[s.index()].map(|q| q * solver.sensor_to_segment(s)))
+            .collect()
+    };
+    let (left, right) = (shank(Segment::LeftShank), shank(Segment::RightShank));
+    let gait = crate::kinematics::gait::analyze(&rec.times, [&left, &right], &angles.frames);
+    let repetitions = if gait.is_none() {
+        crate::kinematics::gait::repetitions(&angles.frames)
+    } else {
+        None
+    };
+    Ok(Analysis {
+        calibration,
+        angles,
+        gait,
+        repetitions,
+    })
+}

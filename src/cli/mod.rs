@@ -3,6 +3,7 @@
 
 mod load;
 mod offline;
+mod replay;
 mod server;
 
 use clap::{Parser, Subcommand};
@@ -27,6 +28,12 @@ enum Command {
     Simulate(offline::SimulateArgs),
     /// RMSE, bias and CMC per angle between two angle files (resampled to a common time base).
     Compare(offline::CompareArgs),
+    /// An HTML report with plots of a recording, an angles file or a stored session.
+    Report(offline::ReportArgs),
+    /// Stream a recording to a server as an edge gateway would (reconnects and resumes).
+    Replay(replay::ReplayArgs),
+    /// One command for a newcomer: a server in-process, the real Xsens trial through gRPC, a report.
+    Demo(replay::DemoArgs),
     /// Run the gRPC service (migrates the database first).
     Serve(server::ServeArgs),
     /// Run the database migrations and exit.
@@ -46,6 +53,9 @@ pub fn main() -> ExitCode {
         Command::Simulate(args) => offline::simulate(args),
         Command::Validate(cmd) => offline::validate(cmd),
         Command::Compare(args) => offline::compare(args),
+        Command::Report(args) => offline::report(args),
+        Command::Replay(args) => replay::replay(args),
+        Command::Demo(args) => replay::demo(args),
         Command::Serve(args) => server::serve(args),
         Command::Migrate(args) => server::migrate(args),
         Command::Load(args) => load::load(args),

@@ -80,6 +80,11 @@ impl Solver {
         }
     }
 
+    /// `q_SB` of one segment.
+    pub fn sensor_to_segment(&self, s: super::Segment) -> Quat {
+        self.sensor_to_segment[s.index()]
+    }
+
     /// `q_GB` of every segment whose sensor is present.
     #[inline]
     pub fn segment_orientations(&self, frame: &SensorFrame) -> [Option<Quat>; 7] {

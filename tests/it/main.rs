@@ -7,3 +7,4 @@ mod gait;
 mod invariance;
 mod service;
 mod support;
+mod tools;

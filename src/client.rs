@@ -1,0 +1,297 @@
+//! The reference edge gateway: streams a recording to a gaitq server,
+//! calibrating first, and survives transient failures by reconnecting with
+//! backoff and resuming the session from the last acknowledged `seq`, so
+//! that the server ends with every frame exactly once.
+
+use crate::formats::Recording;
+use crate::grpc::pb::{
+    self, gait_service_client::GaitServiceClient, joint_angles_response::Msg as Out,
+};
+use crate::kinematics::Quat;
+use std::time::Duration;
+use tokio::sync::mpsc;
+use tokio_stream::StreamExt;
+use tokio_stream::wrappers::ReceiverStream;
+use tonic::Code;
+use tonic::transport::Channel;
+
+#[derive(Clone, Debug)]
+pub struct ReplayOptions {
+    pub server: String,
+    pub patient_id: String,
+    pub label: String,
+    pub batch: usize,
+    /// Playback speed: 1 = real time, 0 = as fast as the server takes it.
+    pub speed: f64,
+    /// Calibrate on these frames first; `None` uses the stored calibration.
+    pub calibration_frames: Option<std::ops::Range<usize>>,
+    pub pelvis_forward_axis: String,
+    pub max_retries: u32,
+}
+
+#[derive(Debug, thiserror::Error)]
+pub enum ReplayError {
+    #[error("{0}")]
+    Status(#[from] tonic::Status),
+    #[error("cannot reach {server}: {source}")]
+    Connect {
+        server: String,
+        #[source]
+        source: tonic::transport::Error,
+    },
+    #[error("gave up after {0} reconnects")]
+    GaveUp(u32),
+}
+
+/// What a replay produced.
+#[derive(Debug, Default)]
+pub struct ReplayOutcome {
+    pub calibration: Option<pb::Calibration>,
+    pub summary: Option<pb::SessionSummary>,
+    /// The angle frames received (a frame accepted just before a cut whose
+    /// answer was lost is counted by the server but not here).
+    pub frames: Vec<pb::AngleFrame>,
+    pub rejected: Vec<pb::RejectedFrame>,
+    pub reconnects: u32,
+}
+
+fn quaternion(q: &Option<Quat>) -> Option<pb::Quaternion> {
+    q.map(|q| pb::Quaternion {
+        w: q.w as f32,
+        x: q.i as f32,
+        y: q.j as f32,
+        z: q.k as f32,
+    })
+}
+
+/// Frame `i` of a recording on the wire: `seq = i + 1`.
+pub fn wire_frame(rec: &Recording, i: usize) -> pb::ImuFrame {
+    let o = &rec.frames[i].orientations;
+    pb::ImuFrame {
+        seq: i as u64 + 1,
+        timestamp_us: (rec.times[i] * 1e6).round() as i64,
+        pelvis: quaternion(&o[0]),
+        left_thigh: quaternion(&o[1]),
+        right_thigh: quaternion(&o[2]),
+        left_shank: quaternion(&o[3]),
+        right_shank: quaternion(&o[4]),
+        left_foot: quaternion(&o[5]),
+        right_foot: quaternion(&o[6]),
+    }
+}
+
+async fn connect(server: &str) -> Result<GaitServiceClient<Channel>, ReplayError> {
+    let channel = Channel::from_shared(server.to_owned())
+        .map_err(|e| tonic::Status::invalid_argument(format!("server: {e}")))?
+        .connect_timeout(Duration::from_secs(5))
+        .connect()
+        .await
+        .map_err(|source| ReplayError::Connect {
+            server: server.to_owned(),
+            source,
+        })?;
+    Ok(GaitServiceClient::new(channel).max_decoding_message_size(64 * 1024 * 1024))
+}
+
+fn transient(s: &tonic::Status, resuming: bool) -> bool {
+    matches!(s.code(), Code::Unavailable | Code::Cancelled | Code::Unknown | Code::Aborted | Code::DeadlineExceeded)
+        // Right after a cut the server may not have seen the session end yet.
+        || (resuming && s.code() == Code::FailedPrecondition && s.message().contains("is open"))
+}
+
+/// Streams `rec`; `progress` is told the number of acknowledged frames.
+pub async fn replay(
+    opt: &ReplayOptions,
+    rec: &Recording,
+    mut progress: impl FnMut(u64) + Send,
+) -> Result<ReplayOutcome, ReplayError> {
+    let mut out = ReplayOutcome::default();
+    let mut client = connect(&opt.server).await?;
+    if let Some(range) = opt.calibration_frames.clone() {
+        let mut reqs = vec![pb::CalibrateRequest {
+            msg: Some(pb::calibrate_request::Msg::Start(pb::CalibrationStart {
+                patient_id: opt.patient_id.clone(),
+                method: pb::CalibrationMethod::NPose as i32,
+                pelvis_forward_axis: opt.pelvis_forward_axis.clone(),
+                ..Default::default()
+            })),
+        }];
+        let frames: Vec<pb::ImuFrame> = range.map(|i| wire_frame(rec, i)).collect();
+        reqs.extend(
+            frames
+                .chunks(opt.batch.max(1))
+                .map(|c| pb::CalibrateRequest {
+                    msg: Some(pb::calibrate_request::Msg::Frames(pb::FrameBatch {
+                        frames: c.to_vec(),
+                    })),
+                }),
+        );
+        out.calibration = client
+            .calibrate(tokio_stream::iter(reqs))
+            .await?
+            .into_inner()
+            .calibration;
+    }
+
+    let total = rec.len();
+    let mut acked = 0usize; // frames [0, acked) are acknowledged
+    let mut session: Option<String> = None;
+    let mut failures = 0u32;
+    loop {
+        let resuming = session.is_some();
+        match stream_once(
+            opt,
+            rec,
+            &mut client,
+            acked,
+            session.clone(),
+            &mut out,
+            &mut progress,
+        )
+        .await
+        {
+            Ok(summary) => {
+                out.summary = Some(summary);
+                return Ok(out);
+            }
+            Err((e, new_acked, sid)) => {
+                if let Some(s) = sid {
+                    session = Some(s);
+                }
+                if new_acked > acked {
+                    failures = 0;
+                }
+                acked = new_acked.max(acked);
+                let retry = match &e {
+                    ReplayError::Status(s) => transient(s, resuming || session.is_some()),
+                    ReplayError::Connect { .. } => true,
+                    ReplayError::GaveUp(_) => false,
+                };
+                if !retry || failures >= opt.max_retries {
+                    return Err(if retry {
+                        ReplayError::GaveUp(failures)
+                    } else {
+                        e
+                    });
+                }
+                failures += 1;
+                out.reconnects += 1;
+                let backoff = Duration::from_millis((100u64 << failures.min(6)).min(5_000));
+                tracing::warn!(error = %e, acked, total, ?backoff, "stream failed; reconnecting");
+                tokio::time::sleep(backoff).await;
+                if let Ok(c) = connect(&opt.server).await {
+                    client = c;
+                }
+            }
+        }
+    }
+}
+
+type StreamFailure = (ReplayError, usize, Option<String>);
+
+/// One stream: from frame `from`, in a new or resumed session. On failure
+/// returns the error, how far acknowledgements got, and the session id.
+async fn stream_once(
+    opt: &ReplayOptions,
+    rec: &Recording,
+    client: &mut GaitServiceClient<Channel>,
+    from: usize,
+    session: Option<String>,
+    out: &mut ReplayOutcome,
+    progress: &mut (impl FnMut(u64) + Send),
+) -> Result<pb::SessionSummary, StreamFailure> {
+    let (tx, rx) = mpsc::channel(8);
+    let start = pb::JointAnglesRequest {
+        msg: Some(pb::joint_angles_request::Msg::Start(pb::SessionStart {
+            patient_id: opt.patient_id.clone(),
+            label: opt.label.clone(),
+            resume_session_id: session.clone(),
+            ..Default::default()
+        })),
+    };
+    let _ = tx.send(start).await;
+    let mut responses = match client.compute_joint_angles(ReceiverStream::new(rx)).await {
+        Ok(r) => r.into_inner(),
+        Err(e) => return Err((e.into(), from, session)),
+    };
+    let batch = opt.batch.max(1);
+    let (speed, times) = (opt.speed, rec.times.clone());
+    let spans: Vec<(usize, usize)> = (from..rec.len())
+        .step_by(batch)
+        .map(|s| (s, (s + batch).min(rec.len())))
+        .collect();
+    let frames: Vec<Vec<pb::ImuFrame>> = spans
+        .iter()
+        .map(|&(s, e)| (s..e).map(|i| wire_frame(rec, i)).collect())
+        .collect();
+    let ends: Vec<usize> = spans.iter().map(|&(_, e)| e).collect();
+    let sender = tokio::spawn(async move {
+        let t0 = tokio::time::Instant::now();
+        let base = times.get(from).copied().unwrap_or(0.0);
+        for b in frames {
+            if speed > 0.0 {
+                let last = b.last().map_or(0.0, |f| f.timestamp_us as f64 / 1e6);
+                tokio::time::sleep_until(
+                    t0 + Duration::from_secs_f64(((last - base) / speed).max(0.0)),
+                )
+                .await;
+            }
+            let msg = pb::JointAnglesRequest {
+                msg: Some(pb::joint_angles_request::Msg::Frames(pb::FrameBatch {
+                    frames: b,
+                })),
+            };
+            if tx.send(msg).await.is_err() {
+                return;
+            }
+        }
+    });
+    let mut acked = from;
+    let mut sid = session;
+    let mut pending = ends.into_iter();
+    let result = loop {
+        match responses.next().await {
+            Some(Ok(pb::JointAnglesResponse {
+                msg: Some(Out::Angles(b)),
+            })) => {
+                if !b.session_id.is_empty() {
+                    sid = Some(b.session_id.clone());
+                }
+                if let Some(end) = pending.next() {
+                    acked = end;
+                }
+                out.frames.extend(b.frames);
+                out.rejected.extend(b.rejected);
+                progress(acked as u64);
+            }
+            Some(Ok(pb::JointAnglesResponse {
+                msg: Some(Out::Summary(s)),
+            })) => break Ok(s),
+            Some(Ok(_)) => {}
+            Some(Err(e)) => break Err((e.into(), acked, sid.clone())),
+            None => {
+                break Err((
+                    tonic::Status::unavailable("the stream ended without a summary").into(),
+                    acked,
+                    sid.clone(),
+                ));
+            }
+        }
+    };
+    sender.abort();
+    result
+}
+
+/// The stored summary of a session.
+pub async fn fetch_session(
+    server: &str,
+    session_id: &str,
+) -> Result<pb::SessionSummary, ReplayError> {
+    let mut client = connect(server).await?;
+    Ok(client
+        .get_session(pb::GetSessionRequest {
+            session_id: session_id.to_owned(),
+        })
+        .await?
+        .into_inner())
+}

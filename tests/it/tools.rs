@@ -1,0 +1,182 @@
+//! The tools around the service: report, replay (with a cut connection),
+//! and the demo.
+
+use crate::app::*;
+use gaitq::client::{ReplayOptions, replay};
+use gaitq::storage::SessionStatus;
+use std::process::Command;
+use std::sync::Arc;
+use std::sync::atomic::{AtomicU64, Ordering};
+
+fn tmp(name: &str) -> std::path::PathBuf {
+    let dir = std::env::temp_dir().join(format!("gaitq-tools-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    dir.join(name)
+}
+
+fn gaitq(args: &[&str]) -> std::process::Output {
+    Command::new(env!("CARGO_BIN_EXE_gaitq"))
+        .args(args)
+        .output()
+        .unwrap()
+}
+
+#[test]
+fn the_report_has_its_sections_and_charts() {
+    let (rec, truth) = (tmp("rep.csv"), tmp("rep-truth.csv"));
+    assert!(
+        gaitq(&[
+            "simulate",
+            "--duration",
+            "20",
+            "--noise-deg",
+            "0.2",
+            "-o",
+            rec.to_str().unwrap(),
+            "--truth",
+            truth.to_str().unwrap()
+        ])
+        .status
+        .success()
+    );
+    let html_path = tmp("rep.html");
+    let o = gaitq(&[
+        "report",
+        rec.to_str().unwrap(),
+        "-o",
+        html_path.to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let html = std::fs::read_to_string(&html_path).unwrap();
+    assert!(html.starts_with("<!DOCTYPE html>") && html.trim_end().ends_with("</html>"));
+    for section in [
+        "<h2>Summary</h2>",
+        "<h2>Range of motion</h2>",
+        "<h2>Gait cycle",
+        "<h2>Angles over time</h2>",
+        "<h2>Calibration</h2>",
+    ] {
+        assert!(html.contains(section), "missing {section}");
+    }
+    assert_eq!(
+        html.matches("<svg class=\"chart\"").count(),
+        18,
+        "9 gait-cycle and 9 time charts"
+    );
+    assert_eq!(
+        html.matches("fill-opacity=\"0.18\"").count(),
+        18,
+        "an SD band per side in each cycle chart"
+    );
+    assert!(html.contains("cadence (steps/min)"));
+    // The simulator walks 109.1 steps/min.
+    let cadence: f64 = html
+        .split("<b>")
+        .nth(1)
+        .unwrap()
+        .split("</b>")
+        .next()
+        .unwrap()
+        .parse()
+        .unwrap();
+    assert!((cadence - 109.09).abs() < 1.1, "{cadence}");
+    assert_eq!(
+        html.matches("<tr><td>").count(),
+        9 + 7,
+        "9 ROM rows and 7 sensors"
+    );
+    assert!(
+        !html.contains("http://") && !html.contains("https://"),
+        "self-contained"
+    );
+
+    // An angles file: no gait cycles, but the time curves.
+    let o = gaitq(&[
+        "report",
+        truth.to_str().unwrap(),
+        "-o",
+        html_path.to_str().unwrap(),
+    ]);
+    assert!(o.status.success());
+    let html = std::fs::read_to_string(&html_path).unwrap();
+    assert_eq!(html.matches("<svg class=\"chart\"").count(), 9);
+    assert!(!html.contains("<h2>Gait cycle"));
+}
+
+async fn replay_survives_a_cut_connection_with_every_frame_once(b: Backend) {
+    let Some(app) = spawn_app(b).await else {
+        return;
+    };
+    let rec = fixture("synthetic/gait_noisefree.csv");
+    let proxy = Proxy::start(app.addr).await;
+    let opt = ReplayOptions {
+        server: format!("http://{}", proxy.addr),
+        patient_id: "p-replay".into(),
+        label: "cut".into(),
+        batch: 20,
+        speed: 4.0,
+        calibration_frames: Some(rec.window(0.0, 2.0)),
+        pelvis_forward_axis: "+z".into(),
+        max_retries: 8,
+    };
+    let acked = Arc::new(AtomicU64::new(0));
+    let seen = acked.clone();
+    let rec2 = rec.clone();
+    let task = tokio::spawn(async move {
+        replay(&opt, &rec2, move |n| seen.store(n, Ordering::Relaxed)).await
+    });
+    // Cut the network twice while frames flow.
+    for mark in [200, 450] {
+        eventually("frames to flow", || {
+            let a = acked.clone();
+            async move { a.load(Ordering::Relaxed) >= mark }
+        })
+        .await;
+        proxy.cut();
+    }
+    let outcome = task.await.unwrap().expect("replay");
+    assert!(outcome.reconnects >= 2, "{}", outcome.reconnects);
+    let s = outcome.summary.unwrap();
+    assert_eq!(s.status, gaitq::grpc::pb::SessionStatus::Completed as i32);
+    assert_eq!(
+        (s.frames_accepted, s.frames_rejected),
+        (720, 0),
+        "every frame exactly once"
+    );
+    let stored = app.store.get_session(&s.session_id).await.unwrap().unwrap();
+    assert_eq!(stored.status, SessionStatus::Completed);
+    assert_eq!(stored.state.accepted, 720);
+    assert_eq!(stored.state.gate.seen().ranges(), &[(1, 720)]);
+    assert_eq!(
+        app.store
+            .list_sessions("p-replay", 10, None)
+            .await
+            .unwrap()
+            .len(),
+        1,
+        "one session, resumed"
+    );
+    app.finish().await;
+}
+
+crate::both_backends!(replay_survives_a_cut_connection_with_every_frame_once);
+
+#[test]
+fn the_demo_runs_and_writes_its_report() {
+    let out = tmp("demo.html");
+    let o = gaitq(&["demo", "-o", out.to_str().unwrap()]);
+    let stdout = String::from_utf8_lossy(&o.stdout);
+    assert!(
+        o.status.success(),
+        "{stdout}\n{}",
+        String::from_utf8_lossy(&o.stderr)
+    );
+    assert!(
+        stdout.contains("frames accepted 2505, rejected 0, duplicate 0"),
+        "{stdout}"
+    );
+    assert!(stdout.contains("(COMPLETED)"));
+    let html = std::fs::read_to_string(&out).unwrap();
+    assert!(html.contains("<h2>Gait cycle"), "the real trial is walking");
+    assert_eq!(html.matches("<svg class=\"chart\"").count(), 18);
+}
