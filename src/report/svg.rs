@@ -215,7 +215,8 @@ mod tests {
     #[test]
     fn ticks_are_nice() {
         assert_eq!(tick_step(100.0, 5), 20.0);
-        assert_eq!(tick_step(7.0, 5), 2.0);
+        assert_eq!(tick_step(7.0, 5), 1.0); // 1.4 rounds to 1
+        assert_eq!(tick_step(9.0, 5), 2.0); // 1.8 rounds to 2
         assert_eq!(tick_step(0.9, 5), 0.2);
     }
 
