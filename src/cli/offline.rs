@@ -66,9 +66,12 @@ pub struct AnglesArgs {
     /// The recording: gaitq CSV, an OpenSim .sto, an Xsens .mvnx, or a folder
     /// of Xsens MT Manager exports with its mapping.
     pub input: PathBuf,
-    /// Where to write the angles CSV.
+    /// Where to write the angles: CSV, or an OpenSim motion file if it ends in `.mot`.
     #[arg(short, long)]
     pub output: PathBuf,
+    /// Also write the summary (angle figures, gait or repetitions, calibration) as JSON.
+    #[arg(long, value_name = "PATH")]
+    pub summary_json: Option<PathBuf>,
     #[command(flatten)]
     pub calibration: CalibrationArgs,
 }
@@ -83,15 +86,36 @@ pub fn angles(args: AnglesArgs) -> Result<()> {
         bail!("{}: the recording holds no frames", args.input.display());
     }
     let window = args.calibration.window()?;
-    let (cal, series) = solve_recording(&rec, window, &args.calibration.options())
+    let analysis = crate::pipeline::analyze_recording(&rec, window, &args.calibration.options())
         .with_context(|| format!("calibrating {}", args.input.display()))?;
-    write_file(&args.output, |w| angles_csv::write(w, &series))?;
+    let (cal, series) = (&analysis.calibration, &analysis.angles);
+    let is_mot = args
+        .output
+        .extension()
+        .is_some_and(|e| e.eq_ignore_ascii_case("mot"));
+    if is_mot {
+        let name = args
+            .input
+            .file_stem()
+            .and_then(|s| s.to_str())
+            .unwrap_or("gaitq");
+        write_file(&args.output, |w| formats::mot::write(w, series, name))?;
+    } else {
+        write_file(&args.output, |w| angles_csv::write(w, series))?;
+    }
+    if let Some(path) = &args.summary_json {
+        let json = formats::summary_json::summary(&analysis, &args.input.display().to_string());
+        write_file(path, |w| {
+            serde_json::to_writer_pretty(&mut *w, &json).map_err(std::io::Error::other)?;
+            writeln!(w)
+        })?;
+    }
     let range = window.frames(&rec);
     eprint!(
         "{}",
-        calibration_report(&cal, rec.times[range.start], rec.times[range.end - 1])
+        calibration_report(cal, rec.times[range.start], rec.times[range.end - 1])
     );
-    eprint!("{}", range_table(&series));
+    eprint!("{}", range_table(series));
     eprintln!("wrote {} frames to {}", series.len(), args.output.display());
     Ok(())
 }

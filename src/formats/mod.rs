@@ -9,6 +9,7 @@ pub mod mot;
 pub mod mvnx;
 pub mod recording_csv;
 pub mod sto;
+pub mod summary_json;
 pub mod xsens;
 
 pub use xsens::ImportReport;

@@ -298,3 +298,42 @@ fn compare_reports_rmse_and_cmc_per_angle_on_a_common_time_base() {
     let v: Vec<&str> = knee.split_whitespace().collect();
     assert_eq!((v[2], v[3], v[4]), ("0.000", "0.000", "1.000"), "{knee}");
 }
+
+#[test]
+fn angles_exports_mot_and_a_json_summary_of_the_real_trial() {
+    let (mot, json) = (tmp("trial.mot"), tmp("trial.json"));
+    let o = gaitq(&[
+        "angles",
+        data("xsens-mtw-walking").to_str().unwrap(),
+        "-o",
+        mot.to_str().unwrap(),
+        "--npose-seconds",
+        "1",
+        "--summary-json",
+        json.to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let text = std::fs::read_to_string(&mot).unwrap();
+    assert!(
+        text.lines()
+            .nth(6)
+            .unwrap()
+            .starts_with("time\thip_flexion_r\thip_adduction_r")
+    );
+    assert_eq!(text.lines().count(), 7 + 2505);
+    let v: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&json).unwrap()).unwrap();
+    assert_eq!(v["frames"], 2505);
+    assert_eq!(v["angles"].as_array().unwrap().len(), 18);
+    let knee = v["angles"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .find(|a| a["angle"] == "right_knee_flexion")
+        .unwrap();
+    assert!((55.0..=70.0).contains(&knee["max"].as_f64().unwrap()));
+    let cadence = v["gait"]["cadence_steps_per_min"].as_f64().unwrap();
+    assert!((60.0..130.0).contains(&cadence), "{cadence}");
+    assert!(v["gait"]["left"]["strides"].as_u64().unwrap() >= 8);
+    assert!(v["repetitions"].is_null());
+}
