@@ -295,3 +295,46 @@ pub async fn fetch_session(
         .await?
         .into_inner())
 }
+
+/// Every stored angle frame of a session.
+pub async fn fetch_session_angles(
+    server: &str,
+    session_id: &str,
+) -> Result<Vec<pb::AngleFrame>, ReplayError> {
+    let mut client = connect(server).await?;
+    let mut stream = client
+        .get_session_angles(pb::GetSessionAnglesRequest {
+            session_id: session_id.to_owned(),
+        })
+        .await?
+        .into_inner();
+    let mut out = Vec::new();
+    while let Some(b) = stream.next().await {
+        out.extend(b?.frames);
+    }
+    Ok(out)
+}
+
+/// Angle frames from the wire as an angle series (time from `timestamp_us`).
+pub fn angle_series(frames: &[pb::AngleFrame]) -> crate::formats::angles_csv::AngleSeries {
+    let j = |a: &Option<pb::JointAngles>| {
+        a.as_ref()
+            .map(|a| [a.flexion, a.adduction, a.internal_rotation])
+    };
+    crate::formats::angles_csv::AngleSeries {
+        times: frames.iter().map(|f| f.timestamp_us as f64 / 1e6).collect(),
+        frames: frames
+            .iter()
+            .map(|f| crate::kinematics::FrameAngles {
+                joints: [
+                    j(&f.left_hip),
+                    j(&f.right_hip),
+                    j(&f.left_knee),
+                    j(&f.right_knee),
+                    j(&f.left_ankle),
+                    j(&f.right_ankle),
+                ],
+            })
+            .collect(),
+    }
+}

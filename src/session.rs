@@ -115,12 +115,18 @@ pub struct SessionState {
     pub first_timestamp_us: Option<i64>,
     pub last_timestamp_us: Option<i64>,
     pub stats: AngleStats,
+    /// Gait figures (or repetitions) of the whole session, computed when
+    /// it ends from its stored frames.
+    pub figures: Option<crate::kinematics::gait::SessionFigures>,
 }
 
 /// One frame's result in a session.
+// Per frame, by value: boxing would allocate for every frame.
+#[allow(clippy::large_enum_variant)]
 #[derive(Clone, Debug, PartialEq)]
 pub enum FrameOutcome {
-    Angles(FrameAngles),
+    /// The angles, and the segment orientations `q_GB` behind them.
+    Angles(FrameAngles, [Option<crate::kinematics::Quat>; 7]),
     Duplicate,
     Rejected(String),
 }
@@ -129,13 +135,13 @@ impl SessionState {
     pub fn ingest(&mut self, solver: &Solver, raw: &RawFrame) -> FrameOutcome {
         match self.gate.admit(raw) {
             Admission::Accept(frame) => {
-                let angles = solver.joint_angles(&frame);
+                let (segments, angles) = solver.solve(&frame);
                 self.accepted += 1;
                 self.stats.push(&angles);
                 let t = raw.timestamp_us;
                 self.first_timestamp_us = Some(self.first_timestamp_us.map_or(t, |f| f.min(t)));
                 self.last_timestamp_us = Some(self.last_timestamp_us.map_or(t, |l| l.max(t)));
-                FrameOutcome::Angles(angles)
+                FrameOutcome::Angles(angles, segments)
             }
             Admission::Duplicate => {
                 self.duplicate += 1;

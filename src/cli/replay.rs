@@ -129,28 +129,55 @@ pub fn replay(a: ReplayArgs) -> Result<()> {
     Ok(())
 }
 
-/// A report of a stored session: its summary (the frames are not stored).
+/// A report of a stored session: its stored frames, and its gait events
+/// from the server's summary.
 pub fn session_report(server: &str, session: &str, generated_at: String) -> Result<String> {
-    let s = super::server::runtime()?.block_on(fetch_session(server, session))?;
-    let rows = s
-        .angles
-        .iter()
-        .map(|a| (a.angle.clone(), a.min, a.max, a.mean))
-        .collect();
+    use crate::kinematics::gait::{SideEvents, from_events};
+    let (s, frames) = super::server::runtime()?.block_on(async {
+        let s = fetch_session(server, session).await?;
+        let frames = crate::client::fetch_session_angles(server, session).await?;
+        Ok::<_, crate::client::ReplayError>((s, frames))
+    })?;
+    let angles = crate::client::angle_series(&frames);
+    let events = |g: &Option<pb::SideGait>| SideEvents {
+        initial_contacts: g
+            .as_ref()
+            .map(|g| g.initial_contacts_s.clone())
+            .unwrap_or_default(),
+        toe_offs: g.as_ref().map(|g| g.toe_offs_s.clone()).unwrap_or_default(),
+        mid_swings: Vec::new(),
+    };
+    let gait = s.gait.as_ref().and_then(|g| {
+        from_events(
+            &angles.times,
+            &angles.frames,
+            events(&g.left),
+            events(&g.right),
+        )
+    });
+    let repetitions = s.repetitions.as_ref().and_then(|r| {
+        let joint: crate::kinematics::Joint = r.angle.trim_end_matches("_flexion").parse().ok()?;
+        Some((joint, r.count as usize))
+    });
     let status = pb::SessionStatus::try_from(s.status)
         .map_or("?".to_owned(), |x| x.as_str_name().to_owned());
     Ok(crate::report::Report {
-        title: format!("gaitq session {}", s.label),
+        title: format!("gaitq session: {}", s.label),
         source: format!("session {} ({status}) on {server}", s.session_id),
         generated_at,
-        angles: None,
-        summary_rows: rows,
+        angles: Some(&angles),
+        summary_rows: Vec::new(),
         calibration: None,
-        gait: None,
-        repetitions: None,
+        gait: gait.as_ref(),
+        repetitions,
         notes: vec![format!(
-            "{} frames accepted, {} rejected, {} duplicate, {:.1} s; patient {}",
-            s.frames_accepted, s.frames_rejected, s.frames_duplicate, s.duration_s, s.patient_id
+            "{} frames accepted, {} rejected, {} duplicate, {:.1} s; patient {}, calibration {}",
+            s.frames_accepted,
+            s.frames_rejected,
+            s.frames_duplicate,
+            s.duration_s,
+            s.patient_id,
+            s.calibration_id
         )],
     }
     .render())

@@ -4,6 +4,7 @@ use super::error::ServiceError;
 use super::pb;
 use crate::clock::rfc3339;
 use crate::kinematics::calibration::ReferencePose;
+use crate::kinematics::gait::{SessionFigures, SideFigures};
 use crate::kinematics::{AngleKind, FrameAngles, Joint, JointAngles, Quat, SEGMENTS};
 use crate::session::{RawFrame, SessionState};
 use crate::storage::{SessionRecord, SessionStatus, StoredCalibration};
@@ -196,5 +197,46 @@ pub fn session_summary(s: &SessionRecord) -> pb::SessionSummary {
         label: s.label.clone(),
         started_at: rfc3339(s.started_at_us),
         ended_at: s.ended_at_us.map(rfc3339).unwrap_or_default(),
+        gait: match &s.state.figures {
+            Some(SessionFigures::Gait {
+                cadence_steps_per_min,
+                sides,
+                rom_symmetry_pct,
+            }) => Some(pb::GaitSummary {
+                cadence_steps_per_min: *cadence_steps_per_min,
+                left: Some(side_gait(&sides[0])),
+                right: Some(side_gait(&sides[1])),
+                rom_symmetry_pct: rom_symmetry_pct.iter().flatten().copied().collect(),
+            }),
+            _ => None,
+        },
+        repetitions: match &s.state.figures {
+            Some(SessionFigures::Repetitions { joint, count }) => Some(pb::Repetitions {
+                angle: joint.angle_column(AngleKind::Flexion),
+                count: *count as u32,
+            }),
+            _ => None,
+        },
     }
+}
+
+fn side_gait(s: &SideFigures) -> pb::SideGait {
+    pb::SideGait {
+        strides: s.strides as u32,
+        stride_time_mean_s: s.stride_time_mean_s,
+        stride_time_cv_pct: s.stride_time_cv_pct,
+        stance_fraction: s.stance_fraction.is_finite().then_some(s.stance_fraction),
+        initial_contacts_s: s.events.initial_contacts.clone(),
+        toe_offs_s: s.events.toe_offs.clone(),
+    }
+}
+
+/// A stored frame as the wire's angle frame.
+pub fn stored_angle_frame(f: &crate::storage::StoredFrame) -> pb::AngleFrame {
+    let raw = RawFrame {
+        seq: f.seq,
+        timestamp_us: f.timestamp_us,
+        quaternions: [None; 7],
+    };
+    angle_frame(&raw, &f.angles)
 }

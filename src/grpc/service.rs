@@ -16,7 +16,7 @@ use crate::kinematics::{
     Calibration, CalibrationError, CalibrationMethod, CalibrationOptions, ForwardAxis, Solver,
 };
 use crate::session::{Admission, FrameGate, FrameOutcome, RawFrame, SessionState};
-use crate::storage::{Cursor, SessionRecord, SessionStatus, Store, StoredCalibration};
+use crate::storage::{Cursor, SessionRecord, SessionStatus, Store, StoredCalibration, StoredFrame};
 use std::time::Instant;
 use tokio::sync::mpsc;
 use tokio_stream::wrappers::ReceiverStream;
@@ -292,6 +292,41 @@ fn spread(id: &str) -> f64 {
     (h >> 11) as f64 / (1u64 << 53) as f64
 }
 
+type Checkpoint =
+    tokio::task::JoinHandle<Result<(), (crate::storage::StorageError, Vec<StoredFrame>)>>;
+
+/// Waits for a checkpoint; if it failed, its frames go back to `pending`.
+async fn finish_checkpoint(
+    h: Checkpoint,
+    pending: &mut Vec<StoredFrame>,
+) -> Result<(), crate::storage::StorageError> {
+    match h.await {
+        Ok(Ok(())) => Ok(()),
+        Ok(Err((e, mut frames))) => {
+            frames.append(pending);
+            *pending = frames;
+            Err(e)
+        }
+        Err(join) => {
+            warn!(error = %join, "checkpoint task failed");
+            Ok(())
+        }
+    }
+}
+
+/// The session's gait figures, or repetitions, from its frames.
+fn session_figures(frames: &[StoredFrame]) -> Option<crate::kinematics::gait::SessionFigures> {
+    let times: Vec<f64> = frames.iter().map(|f| f.timestamp_us as f64 / 1e6).collect();
+    if times.windows(2).any(|w| w[1] <= w[0]) {
+        // Time stamps that do not increase cannot give durations.
+        return None;
+    }
+    let angles: Vec<crate::kinematics::FrameAngles> = frames.iter().map(|f| f.angles).collect();
+    let left: Vec<_> = frames.iter().map(|f| f.shanks[0]).collect();
+    let right: Vec<_> = frames.iter().map(|f| f.shanks[1]).collect();
+    crate::kinematics::gait::SessionFigures::of(&times, [&left, &right], &angles)
+}
+
 /// How a stream ended.
 enum End {
     /// The client half-closed.
@@ -557,7 +592,9 @@ impl GaitService for GaitServiceImpl {
                 // Sessions that start together spread their first checkpoint
                 // over the interval instead of writing all at once.
                 let mut next_checkpoint = checkpoint_every.mul_f64(0.5 + spread(&record.session_id));
-                let mut checkpoint: Option<tokio::task::JoinHandle<Result<(), crate::storage::StorageError>>> = None;
+                let mut checkpoint: Option<Checkpoint> = None;
+                // Accepted frames not yet stored.
+                let mut pending: Vec<StoredFrame> = Vec::new();
                 let end = loop {
                     let msg = tokio::select! {
                         biased;
@@ -585,7 +622,10 @@ impl GaitService for GaitServiceImpl {
                     for f in &batch.frames {
                         let raw = RawFrame::from(f);
                         match record.state.ingest(&solver, &raw) {
-                            FrameOutcome::Angles(a) => out.frames.push(convert::angle_frame(&raw, &a)),
+                            FrameOutcome::Angles(a, segments) => {
+                                out.frames.push(convert::angle_frame(&raw, &a));
+                                pending.push(StoredFrame::new(raw.seq, raw.timestamp_us, a, &segments));
+                            }
                             FrameOutcome::Duplicate => out.duplicates += 1,
                             FrameOutcome::Rejected(reason) => out.rejected.push(pb::RejectedFrame { seq: raw.seq, reason }),
                         }
@@ -603,26 +643,42 @@ impl GaitService for GaitServiceImpl {
                     {
                         // Finished already, so this does not wait.
                         if let Some(h) = checkpoint.take()
-                            && let Ok(Err(e)) = h.await
+                            && let Err(e) = finish_checkpoint(h, &mut pending).await
                         {
                             break End::Error(e.into());
                         }
                         last_checkpoint = Instant::now();
                         next_checkpoint = checkpoint_every;
-                        let (store, snapshot) = (store.clone(), record.clone());
-                        checkpoint = Some(tokio::spawn(async move { store.save_session(&snapshot).await }));
+                        let (store, snapshot, frames) = (store.clone(), record.clone(), std::mem::take(&mut pending));
+                        checkpoint = Some(tokio::spawn(async move {
+                            match store.save_session_with_frames(&snapshot, &frames).await {
+                                Ok(()) => Ok(()),
+                                Err(e) => Err((e, frames)),
+                            }
+                        }));
                     }
                 };
-                // The final save must not be overtaken by a checkpoint.
-                if let Some(h) = checkpoint.take() {
-                    let _ = h.await;
+                // The final save must not be overtaken by a checkpoint; a
+                // failed checkpoint's frames go into the final save.
+                if let Some(h) = checkpoint.take()
+                    && let Err(e) = finish_checkpoint(h, &mut pending).await
+                {
+                    warn!(error = %e, "a checkpoint failed; its frames go with the final save");
                 }
                 record.status = match end {
                     End::Completed => SessionStatus::Completed,
                     _ => SessionStatus::Interrupted,
                 };
                 record.ended_at_us = Some(now_us());
-                if let Err(e) = store.save_session(&record).await {
+                // Gait figures (or repetitions) over every frame of the session.
+                match store.load_frames(&record.session_id).await {
+                    Ok(mut frames) => {
+                        frames.extend_from_slice(&pending);
+                        record.state.figures = session_figures(&frames);
+                    }
+                    Err(e) => warn!(error = %e, "stored frames unreadable; the summary has no gait figures"),
+                }
+                if let Err(e) = store.save_session_with_frames(&record, &pending).await {
                     let _ = tx.send(Err(ServiceError::from(e).into())).await;
                     return;
                 }
@@ -749,6 +805,46 @@ impl GaitService for GaitServiceImpl {
             .map_err(ServiceError::from)?
             .ok_or_else(|| ServiceError::not_found("session_id", format!("no session `{id}`")))?;
         Ok(Response::new(convert::session_summary(&s)))
+    }
+
+    type GetSessionAnglesStream =
+        tokio_stream::Iter<std::vec::IntoIter<Result<pb::AngleBatch, Status>>>;
+
+    #[tracing::instrument(skip_all, fields(rpc = "GetSessionAngles"))]
+    async fn get_session_angles(
+        &self,
+        request: Request<pb::GetSessionAnglesRequest>,
+    ) -> Result<Response<Self::GetSessionAnglesStream>, Status> {
+        let id = request.into_inner().session_id;
+        if id.is_empty() {
+            return Err(ServiceError::invalid("session_id", "is required").into());
+        }
+        if self
+            .store
+            .get_session(&id)
+            .await
+            .map_err(ServiceError::from)?
+            .is_none()
+        {
+            return Err(ServiceError::not_found("session_id", format!("no session `{id}`")).into());
+        }
+        let frames = self
+            .store
+            .load_frames(&id)
+            .await
+            .map_err(ServiceError::from)?;
+        let batches: Vec<Result<pb::AngleBatch, Status>> = frames
+            .chunks(1000)
+            .enumerate()
+            .map(|(i, c)| {
+                Ok(pb::AngleBatch {
+                    frames: c.iter().map(convert::stored_angle_frame).collect(),
+                    session_id: if i == 0 { id.clone() } else { String::new() },
+                    ..Default::default()
+                })
+            })
+            .collect();
+        Ok(Response::new(tokio_stream::iter(batches)))
     }
 
     #[tracing::instrument(skip_all, fields(rpc = "ListSessions"))]

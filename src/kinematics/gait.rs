@@ -7,7 +7,8 @@
 //! derived from consecutive orientations: `ω_B = log(q(t−h)* ⊗ q(t+h)) / 2h`.
 //! After light smoothing (a 5-sample moving average):
 //! - mid-swing is a peak of `ω` above 40 % of the recording's 99th
-//!   percentile, at least 0.5 s after the previous one;
+//!   percentile, the tallest within 60 % of a stride (the stride period
+//!   from the autocorrelation of `ω`);
 //! - initial contact is the minimum of `ω` in the 0.4 s after mid-swing;
 //! - toe-off is the minimum of `ω` in the 0.4 s before mid-swing.
 //!
@@ -83,6 +84,31 @@ pub struct SideEvents {
     pub mid_swings: Vec<f64>,
 }
 
+/// The stride period: the lag between 0.7 and 2.5 s where the signal's
+/// autocorrelation peaks (a shank's two half-strides differ, so the whole
+/// stride correlates best).
+fn stride_period(times: &[f64], w: &[Option<f64>]) -> Option<f64> {
+    if times.len() < 3 {
+        return None;
+    }
+    let dt = (times[times.len() - 1] - times[0]) / (times.len() - 1) as f64;
+    let x: Vec<f64> = w.iter().map(|v| v.unwrap_or(0.0)).collect();
+    let mean = x.iter().sum::<f64>() / x.len() as f64;
+    let x: Vec<f64> = x.iter().map(|v| v - mean).collect();
+    let (lo, hi) = (
+        (0.7 / dt).ceil() as usize,
+        ((2.5 / dt).floor() as usize).min(x.len() / 2),
+    );
+    (lo..=hi)
+        .map(|lag| {
+            let n = x.len() - lag;
+            let c: f64 = (0..n).map(|i| x[i] * x[i + lag]).sum::<f64>() / n as f64;
+            (lag, c)
+        })
+        .max_by(|a, b| a.1.total_cmp(&b.1))
+        .map(|(lag, _)| lag as f64 * dt)
+}
+
 /// Finds the events in one shank's sagittal angular velocity.
 pub fn detect_events(times: &[f64], omega: &[Option<f64>]) -> SideEvents {
     let w = smooth(omega);
@@ -95,22 +121,32 @@ pub fn detect_events(times: &[f64], omega: &[Option<f64>]) -> SideEvents {
     let threshold = 0.4 * p99;
     let at = |i: usize| w[i].unwrap_or(f64::NAN);
     let index_after = |t: f64| times.partition_point(|&x| x < t);
-    let mut events = SideEvents::default();
-    let mut last_peak = f64::NEG_INFINITY;
-    for i in 1..w.len().saturating_sub(1) {
-        let (Some(a), Some(b), Some(c)) = (w[i - 1], w[i], w[i + 1]) else {
-            continue;
-        };
-        if !(b > threshold && b >= a && b > c && times[i] - last_peak >= 0.5) {
-            continue;
+    // Candidate mid-swings: local maxima above the threshold. Keep the
+    // tallest first and drop any within 60 % of a stride of a kept one, so
+    // that a stance-phase bump never counts as a second swing.
+    let spacing = 0.6 * stride_period(times, &w).unwrap_or(0.8);
+    let mut candidates: Vec<usize> = (1..w.len().saturating_sub(1))
+        .filter(|&i| matches!((w[i - 1], w[i], w[i + 1]), (Some(a), Some(b), Some(c)) if b > threshold && b >= a && b > c))
+        .collect();
+    candidates.sort_by(|&x, &y| at(y).total_cmp(&at(x)));
+    let mut peaks: Vec<usize> = Vec::new();
+    for c in candidates {
+        if peaks
+            .iter()
+            .all(|&p| (times[p] - times[c]).abs() >= spacing)
+        {
+            peaks.push(c);
         }
-        last_peak = times[i];
+    }
+    peaks.sort_unstable();
+    let mut events = SideEvents::default();
+    let argmin = |range: std::ops::Range<usize>| {
+        range
+            .filter(|&k| w[k].is_some())
+            .min_by(|&x, &y| at(x).total_cmp(&at(y)))
+    };
+    for &i in &peaks {
         events.mid_swings.push(refine(times, omega, i));
-        let argmin = |range: std::ops::Range<usize>| {
-            range
-                .filter(|&k| w[k].is_some())
-                .min_by(|&x, &y| at(x).total_cmp(&at(y)))
-        };
         let before = index_after(times[i] - 0.4)..i;
         let after = i + 1..index_after(times[i] + 0.4).min(w.len());
         if let Some(k) = argmin(before).filter(|&k| k > 0 && k + 1 < w.len()) {
@@ -179,7 +215,8 @@ fn interpolate(times: &[f64], values: &[Option<f64>], t: f64) -> Option<f64> {
     Some(v0 + (v1 - v0) * (t - t0) / (t1 - t0))
 }
 
-fn side_gait(
+/// One side's figures from known events (the cycle curves from `angles`).
+pub fn side_gait(
     side: Side,
     events: SideEvents,
     times: &[f64],
@@ -261,18 +298,19 @@ pub fn analyze(
     shanks: [&[Option<Quat>]; 2],
     angles: &[FrameAngles],
 ) -> Option<GaitAnalysis> {
-    let left = side_gait(
-        Side::Left,
-        detect_events(times, &sagittal_angular_velocity(times, shanks[0])),
-        times,
-        angles,
-    )?;
-    let right = side_gait(
-        Side::Right,
-        detect_events(times, &sagittal_angular_velocity(times, shanks[1])),
-        times,
-        angles,
-    )?;
+    let [left, right] = shanks.map(|s| detect_events(times, &sagittal_angular_velocity(times, s)));
+    from_events(times, angles, left, right)
+}
+
+/// The analysis from known events of both sides.
+pub fn from_events(
+    times: &[f64],
+    angles: &[FrameAngles],
+    left: SideEvents,
+    right: SideEvents,
+) -> Option<GaitAnalysis> {
+    let left = side_gait(Side::Left, left, times, angles)?;
+    let right = side_gait(Side::Right, right, times, angles)?;
     let stride = (left.stride_time_mean_s * left.strides as f64
         + right.stride_time_mean_s * right.strides as f64)
         / (left.strides + right.strides) as f64;
@@ -297,6 +335,57 @@ pub fn analyze(
         right,
         rom_symmetry_pct,
     })
+}
+
+/// The figures a session summary carries: gait when the session is
+/// walking, otherwise the repetitions of its dominant joint.
+// One per session, never on a hot path: the size difference costs nothing.
+#[allow(clippy::large_enum_variant)]
+#[derive(Clone, Debug, PartialEq)]
+pub enum SessionFigures {
+    Gait {
+        cadence_steps_per_min: f64,
+        /// Left, right.
+        sides: [SideFigures; 2],
+        rom_symmetry_pct: [[f64; 3]; 3],
+    },
+    Repetitions {
+        joint: Joint,
+        count: usize,
+    },
+}
+
+#[derive(Clone, Debug, PartialEq)]
+pub struct SideFigures {
+    pub strides: usize,
+    pub stride_time_mean_s: f64,
+    pub stride_time_cv_pct: f64,
+    pub stance_fraction: f64,
+    pub events: SideEvents,
+}
+
+impl SessionFigures {
+    pub fn of(
+        times: &[f64],
+        shanks: [&[Option<Quat>]; 2],
+        angles: &[FrameAngles],
+    ) -> Option<SessionFigures> {
+        if let Some(g) = analyze(times, shanks, angles) {
+            let side = |s: &SideGait| SideFigures {
+                strides: s.strides,
+                stride_time_mean_s: s.stride_time_mean_s,
+                stride_time_cv_pct: s.stride_time_cv_pct,
+                stance_fraction: s.stance_fraction,
+                events: s.events.clone(),
+            };
+            return Some(SessionFigures::Gait {
+                cadence_steps_per_min: g.cadence_steps_per_min,
+                sides: [side(&g.left), side(&g.right)],
+                rom_symmetry_pct: g.rom_symmetry_pct,
+            });
+        }
+        repetitions(angles).map(|(joint, count)| SessionFigures::Repetitions { joint, count })
+    }
 }
 
 /// Repetitions of an exercise in a joint angle (degrees): rises above 60 %

@@ -124,7 +124,18 @@ impl Solver {
     /// ```
     #[inline]
     pub fn joint_angles(&self, frame: &SensorFrame) -> FrameAngles {
+        self.angles_of_segments(&self.segment_orientations(frame))
+    }
+
+    /// The angles and the segment orientations `q_GB` they came from.
+    #[inline]
+    pub fn solve(&self, frame: &SensorFrame) -> ([Option<Quat>; 7], FrameAngles) {
         let segments = self.segment_orientations(frame);
+        (segments, self.angles_of_segments(&segments))
+    }
+
+    #[inline]
+    fn angles_of_segments(&self, segments: &[Option<Quat>; 7]) -> FrameAngles {
         let mut out = FrameAngles::default();
         for joint in Joint::ALL {
             let parent = segments[joint.parent().index()];

@@ -5,7 +5,10 @@
 //! `migrations/sqlite` or `migrations/postgres`. Every row is keyed by a
 //! tenant (clinic) first; a `Store` works inside one tenant.
 
+mod frames;
 mod records;
+
+pub use frames::{FRAME_BYTES, StoredFrame};
 
 pub use records::{SessionRecord, SessionStatus, StoredCalibration};
 
@@ -396,8 +399,35 @@ impl Store {
     }
 
     /// Saves a session's status, counts and statistics.
-    #[tracing::instrument(skip(self, s), fields(session_id = %s.session_id, status = s.status.as_str()))]
     pub async fn save_session(&self, s: &SessionRecord) -> Result<()> {
+        self.save_session_with_frames(s, &[]).await
+    }
+
+    /// Saves a session together with newly accepted frames, in one
+    /// transaction: the counts never run ahead of the stored frames.
+    #[tracing::instrument(skip(self, s, frames), fields(session_id = %s.session_id, status = s.status.as_str(), frames = frames.len()))]
+    pub async fn save_session_with_frames(
+        &self,
+        s: &SessionRecord,
+        frames: &[StoredFrame],
+    ) -> Result<()> {
+        let mut tx = self.pool.begin().await?;
+        if let Some(first) = frames.first() {
+            let mut data = Vec::with_capacity(frames.len() * FRAME_BYTES);
+            for f in frames {
+                f.encode(&mut data);
+            }
+            sqlx::query(
+                "INSERT INTO session_frames (tenant_id, session_id, first_seq, frame_count, data) VALUES ($1, $2, $3, $4, $5)",
+            )
+            .bind(&self.tenant)
+            .bind(&s.session_id)
+            .bind(first.seq as i64)
+            .bind(frames.len() as i64)
+            .bind(data)
+            .execute(&mut *tx)
+            .await?;
+        }
         sqlx::query(
             "UPDATE sessions SET status = $3, ended_at_us = $4, frames_accepted = $5, \
              frames_rejected = $6, frames_duplicate = $7, state = $8 \
@@ -411,9 +441,33 @@ impl Store {
         .bind(s.state.rejected as i64)
         .bind(s.state.duplicate as i64)
         .bind(state_json(&s.state))
-        .execute(&self.pool)
+        .execute(&mut *tx)
         .await?;
+        tx.commit().await?;
         Ok(())
+    }
+
+    /// Every stored frame of a session, in `seq` order.
+    pub async fn load_frames(&self, session_id: &str) -> Result<Vec<StoredFrame>> {
+        let rows = sqlx::query(
+            "SELECT data FROM session_frames WHERE tenant_id = $1 AND session_id = $2 ORDER BY first_seq",
+        )
+        .bind(&self.tenant)
+        .bind(session_id)
+        .fetch_all(&self.pool)
+        .await?;
+        let mut out = Vec::new();
+        for r in rows {
+            let data: Vec<u8> = r.try_get(0)?;
+            out.extend(
+                StoredFrame::decode_all(&data).ok_or_else(|| StorageError::Corrupt {
+                    what: "session frames",
+                    id: session_id.to_owned(),
+                    reason: format!("{} bytes is not a whole number of frames", data.len()),
+                })?,
+            );
+        }
+        Ok(out)
     }
 
     /// Reopens an interrupted session for a resuming stream; `false` if it

@@ -2,6 +2,7 @@
 //! storage layer's own format; the domain types carry no serde derives.
 
 use crate::kinematics::calibration::{ReferencePose, SensorQuality};
+use crate::kinematics::gait::{SessionFigures, SideEvents, SideFigures};
 use crate::kinematics::stats::AngleStats;
 use crate::kinematics::{Calibration, CalibrationMethod, ForwardAxis, Quat, SEGMENTS};
 use crate::session::{FrameGate, SeqSet, SessionState};
@@ -138,6 +139,97 @@ pub(super) struct SessionBody {
     first_timestamp_us: Option<i64>,
     last_timestamp_us: Option<i64>,
     stats: Vec<JointParts>,
+    #[serde(default)]
+    figures: Option<FiguresBody>,
+}
+
+#[derive(Serialize, Deserialize)]
+struct SideBody {
+    strides: usize,
+    stride_time_mean_s: f64,
+    stride_time_cv_pct: f64,
+    /// Absent when no toe-off fell inside a stride.
+    stance_fraction: Option<f64>,
+    initial_contacts_s: Vec<f64>,
+    toe_offs_s: Vec<f64>,
+    mid_swings_s: Vec<f64>,
+}
+
+// One per stored session; the size difference costs nothing.
+#[allow(clippy::large_enum_variant)]
+#[derive(Serialize, Deserialize)]
+#[serde(tag = "kind", rename_all = "snake_case")]
+enum FiguresBody {
+    Gait {
+        cadence_steps_per_min: f64,
+        left: SideBody,
+        right: SideBody,
+        rom_symmetry_pct: [[f64; 3]; 3],
+    },
+    Repetitions {
+        joint: String,
+        count: usize,
+    },
+}
+
+impl FiguresBody {
+    fn new(f: &SessionFigures) -> FiguresBody {
+        let side = |s: &SideFigures| SideBody {
+            strides: s.strides,
+            stride_time_mean_s: s.stride_time_mean_s,
+            stride_time_cv_pct: s.stride_time_cv_pct,
+            stance_fraction: s.stance_fraction.is_finite().then_some(s.stance_fraction),
+            initial_contacts_s: s.events.initial_contacts.clone(),
+            toe_offs_s: s.events.toe_offs.clone(),
+            mid_swings_s: s.events.mid_swings.clone(),
+        };
+        match f {
+            SessionFigures::Gait {
+                cadence_steps_per_min,
+                sides,
+                rom_symmetry_pct,
+            } => FiguresBody::Gait {
+                cadence_steps_per_min: *cadence_steps_per_min,
+                left: side(&sides[0]),
+                right: side(&sides[1]),
+                rom_symmetry_pct: *rom_symmetry_pct,
+            },
+            SessionFigures::Repetitions { joint, count } => FiguresBody::Repetitions {
+                joint: joint.to_string(),
+                count: *count,
+            },
+        }
+    }
+
+    fn into_domain(self) -> Result<SessionFigures, String> {
+        let side = |s: SideBody| SideFigures {
+            strides: s.strides,
+            stride_time_mean_s: s.stride_time_mean_s,
+            stride_time_cv_pct: s.stride_time_cv_pct,
+            stance_fraction: s.stance_fraction.unwrap_or(f64::NAN),
+            events: SideEvents {
+                initial_contacts: s.initial_contacts_s,
+                toe_offs: s.toe_offs_s,
+                mid_swings: s.mid_swings_s,
+            },
+        };
+        Ok(match self {
+            FiguresBody::Gait {
+                cadence_steps_per_min,
+                left,
+                right,
+                rom_symmetry_pct,
+            } => SessionFigures::Gait {
+                cadence_steps_per_min,
+                sides: [side(left), side(right)],
+                rom_symmetry_pct,
+            },
+            FiguresBody::Repetitions { joint, count } => SessionFigures::Repetitions {
+                joint: joint.parse().map_err(|e| format!("{e}"))?,
+                count,
+            },
+        })
+    }
 }
 
 impl SessionBody {
@@ -152,6 +244,7 @@ impl SessionBody {
                     (p.0 > 0).then_some(p)
                 })
                 .collect(),
+            figures: s.figures.as_ref().map(FiguresBody::new),
         }
     }
 
@@ -181,6 +274,7 @@ impl SessionBody {
             first_timestamp_us: self.first_timestamp_us,
             last_timestamp_us: self.last_timestamp_us,
             stats,
+            figures: self.figures.map(FiguresBody::into_domain).transpose()?,
         })
     }
 }

@@ -874,3 +874,120 @@ both_backends!(
     align_stream_returns_level_frame_orientations,
     health_and_reflection_answer,
 );
+
+async fn the_summary_carries_gait_figures_and_the_frames_are_stored(b: Backend) {
+    let config = ServerConfig {
+        checkpoint_interval: Duration::from_millis(50),
+        ..ServerConfig::default()
+    };
+    let Some(app) = spawn_app_with(b, config).await else {
+        return;
+    };
+    // Own simulator: 20 s of gait at 60 Hz, 109.1 steps/min.
+    let sim = gaitq::sim::simulate(&gaitq::sim::SimOptions {
+        duration_s: 20.0,
+        noise_deg: 0.2,
+        ..Default::default()
+    });
+    let rec = sim.recording;
+    calibrate_on(&app, "p-gait", &rec).await;
+    let frames = imu_frames(&rec, 0..rec.len());
+    // Small batches, each a little apart, so that several checkpoints store frames mid-session.
+    let (tx, mut stream) = open_stream(&app, session_start("p-gait")).await;
+    let mut got = Vec::new();
+    for chunk in frames.chunks(100) {
+        tx.send(frames_request(chunk.to_vec())).await.unwrap();
+        got.extend(next_batch(&mut stream).await.frames);
+        tokio::time::sleep(Duration::from_millis(20)).await;
+    }
+    drop(tx);
+    let summary = match stream.next().await.unwrap().unwrap().msg {
+        Some(Out::Summary(s)) => s,
+        other => panic!("{other:?}"),
+    };
+    let g = summary.gait.as_ref().expect("walking");
+    let cadence = 120.0 / gaitq::sim::Motion::GAIT_STRIDE_S;
+    assert!(
+        (g.cadence_steps_per_min - cadence).abs() < 0.01 * cadence,
+        "{}",
+        g.cadence_steps_per_min
+    );
+    let (l, r) = (g.left.as_ref().unwrap(), g.right.as_ref().unwrap());
+    assert!(l.strides >= 14 && r.strides >= 14, "{l:?} {r:?}");
+    assert_eq!(g.rom_symmetry_pct.len(), 9);
+    assert!(summary.repetitions.is_none());
+    // The stored frames come back, in order, equal to what was streamed (f32 storage).
+    let mut s = app
+        .client
+        .clone()
+        .get_session_angles(pb::GetSessionAnglesRequest {
+            session_id: summary.session_id.clone(),
+        })
+        .await
+        .unwrap()
+        .into_inner();
+    let mut stored = Vec::new();
+    while let Some(b) = s.next().await {
+        stored.extend(b.unwrap().frames);
+    }
+    assert_eq!(stored.len(), got.len());
+    for (a, b) in stored.iter().zip(&got) {
+        assert_eq!((a.seq, a.timestamp_us), (b.seq, b.timestamp_us));
+        let (x, y) = (angles_of(a), angles_of(b));
+        for j in 0..6 {
+            let (x, y) = (x[j].unwrap(), y[j].unwrap());
+            assert!((0..3).all(|k| (x[k] - y[k]).abs() < 1e-4), "{x:?} {y:?}");
+        }
+    }
+    // GetSession carries the same figures.
+    let again = app
+        .client
+        .clone()
+        .get_session(pb::GetSessionRequest {
+            session_id: summary.session_id.clone(),
+        })
+        .await
+        .unwrap()
+        .into_inner();
+    assert_eq!(again.gait, summary.gait);
+    let e = app
+        .client
+        .clone()
+        .get_session_angles(pb::GetSessionAnglesRequest {
+            session_id: "nope".into(),
+        })
+        .await
+        .unwrap_err();
+    assert_eq!(e.code(), Code::NotFound);
+    app.finish().await;
+}
+
+async fn a_sit_to_stand_session_counts_repetitions(b: Backend) {
+    let Some(app) = spawn_app(b).await else {
+        return;
+    };
+    let sim = gaitq::sim::simulate(&gaitq::sim::SimOptions {
+        motion: gaitq::sim::Motion::SitToStand,
+        duration_s: 22.0,
+        ..Default::default()
+    });
+    calibrate_on(&app, "p-sts", &sim.recording).await;
+    let frames = imu_frames(&sim.recording, 0..sim.recording.len());
+    let (_, s) = run_session(
+        &app,
+        session_start("p-sts"),
+        frames.chunks(200).map(<[_]>::to_vec).collect(),
+    )
+    .await
+    .unwrap();
+    assert!(s.gait.is_none());
+    let r = s.repetitions.expect("repetitions");
+    assert_eq!(r.count, 4, "20 s of 5 s repetitions");
+    assert!(r.angle.ends_with("_flexion"));
+    app.finish().await;
+}
+
+both_backends!(
+    the_summary_carries_gait_figures_and_the_frames_are_stored,
+    a_sit_to_stand_session_counts_repetitions
+);

@@ -180,3 +180,51 @@ fn the_demo_runs_and_writes_its_report() {
     assert!(html.contains("<h2>Gait cycle"), "the real trial is walking");
     assert_eq!(html.matches("<svg class=\"chart\"").count(), 18);
 }
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_report_of_a_stored_session_has_its_curves_and_gait_cycles() {
+    let app = spawn_app(Backend::Sqlite).await.unwrap();
+    let sim = gaitq::sim::simulate(&gaitq::sim::SimOptions {
+        duration_s: 16.0,
+        ..Default::default()
+    });
+    let opt = ReplayOptions {
+        server: format!("http://{}", app.addr),
+        patient_id: "p-report".into(),
+        label: "walk".into(),
+        batch: 100,
+        speed: 0.0,
+        calibration_frames: Some(sim.recording.window(0.0, 2.0)),
+        pelvis_forward_axis: "+z".into(),
+        max_retries: 1,
+    };
+    let outcome = replay(&opt, &sim.recording, |_| {}).await.unwrap();
+    let id = outcome.summary.unwrap().session_id;
+    let out = tmp("session.html");
+    let args = vec![
+        "report".to_owned(),
+        "--server".to_owned(),
+        format!("http://{}", app.addr),
+        "--session".to_owned(),
+        id,
+        "-o".to_owned(),
+        out.to_str().unwrap().to_owned(),
+    ];
+    let o = tokio::task::spawn_blocking(move || {
+        Command::new(env!("CARGO_BIN_EXE_gaitq"))
+            .args(&args)
+            .output()
+            .unwrap()
+    })
+    .await
+    .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let html = std::fs::read_to_string(&out).unwrap();
+    assert!(
+        html.contains("<h2>Gait cycle"),
+        "events from the stored summary"
+    );
+    assert_eq!(html.matches("<svg class=\"chart\"").count(), 18);
+    assert!(html.contains("960 frames accepted"), "16 s at 60 Hz");
+    app.finish().await;
+}
