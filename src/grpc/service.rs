@@ -292,6 +292,13 @@ fn spread(id: &str) -> f64 {
     (h >> 11) as f64 / (1u64 << 53) as f64
 }
 
+/// The gait figures cover at most the last this many frames of a session
+/// (an hour at 100 Hz), which bounds the memory and time they take.
+const MAX_ANALYSIS_FRAMES: usize = 360_000;
+
+/// Frames per stored chunk at most (128 bytes each).
+const CHUNK_FRAMES: usize = 8192;
+
 type Checkpoint =
     tokio::task::JoinHandle<Result<(), (crate::storage::StorageError, Vec<StoredFrame>)>>;
 
@@ -638,9 +645,16 @@ impl GaitService for GaitServiceImpl {
                     }
                     // Checkpoint in the background, one at a time, so that a
                     // slow write never holds up this stream's frames.
-                    if last_checkpoint.elapsed() >= next_checkpoint
-                        && checkpoint.as_ref().is_none_or(|h| h.is_finished())
+                    // A fast stream checkpoints by size too; if it outruns the
+                    // storage, it waits for the write in flight (backpressure).
+                    let due = last_checkpoint.elapsed() >= next_checkpoint || pending.len() >= CHUNK_FRAMES;
+                    if pending.len() >= 4 * CHUNK_FRAMES
+                        && let Some(h) = checkpoint.take()
+                        && let Err(e) = finish_checkpoint(h, &mut pending).await
                     {
+                        break End::Error(e.into());
+                    }
+                    if due && checkpoint.as_ref().is_none_or(|h| h.is_finished()) {
                         // Finished already, so this does not wait.
                         if let Some(h) = checkpoint.take()
                             && let Err(e) = finish_checkpoint(h, &mut pending).await
@@ -671,10 +685,14 @@ impl GaitService for GaitServiceImpl {
                 };
                 record.ended_at_us = Some(now_us());
                 // Gait figures (or repetitions) over every frame of the session.
-                match store.load_frames(&record.session_id).await {
+                match store.load_frames_tail(&record.session_id, MAX_ANALYSIS_FRAMES.saturating_sub(pending.len())).await {
                     Ok(mut frames) => {
                         frames.extend_from_slice(&pending);
-                        record.state.figures = session_figures(&frames);
+                        let excess = frames.len().saturating_sub(MAX_ANALYSIS_FRAMES);
+                        frames.drain(..excess);
+                        // CPU work over the whole session: off the async threads.
+                        let figures = tokio::task::spawn_blocking(move || session_figures(&frames)).await;
+                        record.state.figures = figures.unwrap_or(None);
                     }
                     Err(e) => warn!(error = %e, "stored frames unreadable; the summary has no gait figures"),
                 }

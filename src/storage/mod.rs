@@ -449,14 +449,40 @@ impl Store {
 
     /// Every stored frame of a session, in `seq` order.
     pub async fn load_frames(&self, session_id: &str) -> Result<Vec<StoredFrame>> {
-        let rows = sqlx::query(
-            "SELECT data FROM session_frames WHERE tenant_id = $1 AND session_id = $2 ORDER BY first_seq",
+        self.load_frames_tail(session_id, usize::MAX).await
+    }
+
+    /// The last whole chunks of a session holding at least `at_least`
+    /// frames (all of them if fewer), in `seq` order.
+    pub async fn load_frames_tail(
+        &self,
+        session_id: &str,
+        at_least: usize,
+    ) -> Result<Vec<StoredFrame>> {
+        let counts = sqlx::query(
+            "SELECT first_seq, frame_count FROM session_frames WHERE tenant_id = $1 AND session_id = $2 ORDER BY first_seq DESC",
         )
         .bind(&self.tenant)
         .bind(session_id)
         .fetch_all(&self.pool)
         .await?;
-        let mut out = Vec::new();
+        let (mut from, mut total) = (i64::MIN, 0usize);
+        for r in &counts {
+            if total >= at_least {
+                break;
+            }
+            from = r.try_get(0)?;
+            total += r.try_get::<i64, _>(1)?.max(0) as usize;
+        }
+        let rows = sqlx::query(
+            "SELECT data FROM session_frames WHERE tenant_id = $1 AND session_id = $2 AND first_seq >= $3 ORDER BY first_seq",
+        )
+        .bind(&self.tenant)
+        .bind(session_id)
+        .bind(from)
+        .fetch_all(&self.pool)
+        .await?;
+        let mut out = Vec::with_capacity(total);
         for r in rows {
             let data: Vec<u8> = r.try_get(0)?;
             out.extend(
