@@ -1,6 +1,6 @@
 //! `replay` (the reference gateway), `demo`, and reports of stored sessions.
 
-use super::offline::{CalibrationArgs, render_analysis};
+use super::offline::CalibrationArgs;
 use crate::client::{ReplayOptions, fetch_session, replay as run_replay};
 use crate::formats;
 use crate::grpc::pb;
@@ -132,12 +132,23 @@ pub fn replay(a: ReplayArgs) -> Result<()> {
 /// A report of a stored session: its stored frames, and its gait events
 /// from the server's summary.
 pub fn session_report(server: &str, session: &str, generated_at: String) -> Result<String> {
+    super::server::runtime()?.block_on(session_report_async(
+        server,
+        session,
+        generated_at,
+        Vec::new(),
+    ))
+}
+
+async fn session_report_async(
+    server: &str,
+    session: &str,
+    generated_at: String,
+    mut notes: Vec<String>,
+) -> Result<String> {
     use crate::kinematics::gait::{SideEvents, from_events};
-    let (s, frames) = super::server::runtime()?.block_on(async {
-        let s = fetch_session(server, session).await?;
-        let frames = crate::client::fetch_session_angles(server, session).await?;
-        Ok::<_, crate::client::ReplayError>((s, frames))
-    })?;
+    let s = fetch_session(server, session).await?;
+    let frames = crate::client::fetch_session_angles(server, session).await?;
     let angles = crate::client::angle_series(&frames);
     let events = |g: &Option<pb::SideGait>| SideEvents {
         initial_contacts: g
@@ -170,15 +181,16 @@ pub fn session_report(server: &str, session: &str, generated_at: String) -> Resu
         calibration: None,
         gait: gait.as_ref(),
         repetitions,
-        notes: vec![format!(
-            "{} frames accepted, {} rejected, {} duplicate, {:.1} s; patient {}, calibration {}",
-            s.frames_accepted,
-            s.frames_rejected,
-            s.frames_duplicate,
-            s.duration_s,
-            s.patient_id,
-            s.calibration_id
-        )],
+        notes: {
+            notes.insert(
+                0,
+                format!(
+                    "{} frames accepted, {} rejected, {} duplicate, {:.1} s; patient {}, calibration {}",
+                    s.frames_accepted, s.frames_rejected, s.frames_duplicate, s.duration_s, s.patient_id, s.calibration_id
+                ),
+            );
+            notes
+        },
     }
     .render())
 }
@@ -236,44 +248,55 @@ pub fn demo(a: DemoArgs) -> Result<()> {
             pelvis_forward_axis: "+z".into(),
             max_retries: 3,
         };
-        let outcome = run_replay(&opt, &rec, progress_printer(rec.len())).await;
+        let outcome = run_replay(&opt, &rec, progress_printer(rec.len())).await?;
+        let summary = outcome
+            .summary
+            .clone()
+            .expect("a finished replay has a summary");
+        print_summary(&summary);
+        // The report comes back through gRPC too: the stored frames and the
+        // server's gait events.
+        let mut notes = import.notes.clone();
+        if let Some(c) = &outcome.calibration {
+            let still: Vec<String> = c
+                .quality
+                .iter()
+                .map(|q| format!("{} {:.2}°", q.segment, q.stillness_deg))
+                .collect();
+            notes.push(format!(
+                "calibration {} (version {}, heading {:.1}°, on the first second); stillness: {}",
+                c.calibration_id,
+                c.version,
+                c.heading_deg,
+                still.join(", ")
+            ));
+        }
+        let html = session_report_async(
+            &opt.server,
+            &summary.session_id,
+            crate::clock::rfc3339(crate::clock::now_us()),
+            notes,
+        )
+        .await?;
         let _ = stop.send(());
         server.await??;
         store.close().await;
-        anyhow::Ok(outcome?)
+        anyhow::Ok((summary, html))
     })?;
-    let summary = outcome
-        .summary
-        .as_ref()
-        .expect("a finished replay has a summary");
-    print_summary(summary);
-    // The report: the trial's analysis (orientations give the gait events),
-    // with the calibration the server stored.
-    let analysis = crate::pipeline::analyze_recording(
-        &rec,
-        crate::pipeline::Window::FirstSeconds(1.0),
-        &crate::kinematics::CalibrationOptions::default(),
-    )?;
-    let mut notes = import.notes.clone();
-    notes.push(format!(
-        "streamed through gRPC: session {} with {} frames accepted; the report's curves are the same pipeline run on the imported trial",
-        summary.session_id, summary.frames_accepted
-    ));
-    let html = render_analysis(
-        &analysis,
-        format!("{} (Xsens MTw, 100 Hz)", data.display()),
-        notes,
-        crate::clock::rfc3339(crate::clock::now_us()),
-    );
+    let (summary, html) = outcome;
     std::fs::write(&a.output, html).with_context(|| format!("writing {}", a.output.display()))?;
-    if let Some(g) = &analysis.gait {
+    if let Some(g) = &summary.gait {
+        let (l, r) = (
+            g.left.clone().unwrap_or_default(),
+            g.right.clone().unwrap_or_default(),
+        );
         println!(
             "gait: cadence {:.1} steps/min, strides left {} right {}, stance {:.0} % / {:.0} %",
             g.cadence_steps_per_min,
-            g.left.strides,
-            g.right.strides,
-            100.0 * g.left.stance_fraction,
-            100.0 * g.right.stance_fraction
+            l.strides,
+            r.strides,
+            100.0 * l.stance_fraction.unwrap_or(f64::NAN),
+            100.0 * r.stance_fraction.unwrap_or(f64::NAN)
         );
     }
     println!("wrote {}", a.output.display());
