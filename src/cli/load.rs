@@ -83,33 +83,9 @@ fn wire_frames() -> (Vec<pb::ImuFrame>, Vec<pb::ImuFrame>) {
         turn_deg_per_s: 10.0,
         ..SimOptions::default()
     });
-    let q = |q: &Option<crate::kinematics::Quat>| {
-        q.map(|q| pb::Quaternion {
-            w: q.w as f32,
-            x: q.i as f32,
-            y: q.j as f32,
-            z: q.k as f32,
-        })
-    };
-    let frames: Vec<pb::ImuFrame> = sim
-        .recording
-        .frames
-        .iter()
-        .enumerate()
-        .map(|(i, f)| {
-            let o = &f.orientations;
-            pb::ImuFrame {
-                seq: i as u64,
-                timestamp_us: 0,
-                pelvis: q(&o[0]),
-                left_thigh: q(&o[1]),
-                right_thigh: q(&o[2]),
-                left_shank: q(&o[3]),
-                right_shank: q(&o[4]),
-                left_foot: q(&o[5]),
-                right_foot: q(&o[6]),
-            }
-        })
+    let rec = &sim.recording;
+    let frames: Vec<pb::ImuFrame> = (0..rec.len())
+        .map(|i| crate::client::wire_frame(rec, i))
         .collect();
     let npose = frames[..120].to_vec();
     (npose, frames[120..].to_vec())

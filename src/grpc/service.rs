@@ -161,20 +161,20 @@ impl GaitServiceImpl {
         self.store.create_session(&record).await?;
         Ok((record, Solver::new(&cal.calibration)))
     }
+}
 
-    fn check_batch(&self, batch: &pb::FrameBatch, message_no: u64) -> Result<(), ServiceError> {
-        let max = self.config.max_batch_frames;
-        if batch.frames.len() > max {
-            return Err(ServiceError::ResourceExhausted {
-                field: "frames".into(),
-                message: format!(
-                    "message {message_no} carries {} frames, more than the limit of {max} per batch",
-                    batch.frames.len()
-                ),
-            });
-        }
-        Ok(())
+/// A batch over the limit is RESOURCE_EXHAUSTED, naming the message.
+fn check_batch(batch: &pb::FrameBatch, max: usize, message_no: u64) -> Result<(), ServiceError> {
+    if batch.frames.len() > max {
+        return Err(ServiceError::ResourceExhausted {
+            field: "frames".into(),
+            message: format!(
+                "message {message_no} carries {} frames, more than the limit of {max} per batch",
+                batch.frames.len()
+            ),
+        });
     }
+    Ok(())
 }
 
 /// `[A-Za-z0-9._:-]{1,128}`: an opaque pseudonymous id.
@@ -392,7 +392,7 @@ impl GaitService for GaitServiceImpl {
                 Some(pb::CalibrateRequest {
                     msg: Some(Msg::Frames(batch)),
                 }) => {
-                    self.check_batch(&batch, message_no)?;
+                    check_batch(&batch, self.config.max_batch_frames, message_no)?;
                     if frames.len() + batch.frames.len() > self.config.max_calibration_frames {
                         return Err(ServiceError::ResourceExhausted {
                             field: "frames".into(),
@@ -472,15 +472,6 @@ impl GaitService for GaitServiceImpl {
         let (tx, rx) = mpsc::channel(16);
         let mut stop = self.lifecycle.stop_signal();
         let max_batch = self.config.max_batch_frames;
-        let check = move |b: &pb::FrameBatch, n| {
-            (b.frames.len() > max_batch).then(|| ServiceError::ResourceExhausted {
-                field: "frames".into(),
-                message: format!(
-                    "message {n} carries {} frames, more than the limit of {max_batch} per batch",
-                    b.frames.len()
-                ),
-            })
-        };
         tokio::spawn(
             async move {
                 let _guard = guard;
@@ -506,7 +497,7 @@ impl GaitService for GaitServiceImpl {
                             msg: Some(Msg::Frames(b)),
                         })) => b,
                     };
-                    if let Some(e) = check(&batch, message_no) {
+                    if let Err(e) = check_batch(&batch, max_batch, message_no) {
                         break End::Error(e);
                     }
                     let mut out = pb::AlignResponse {
@@ -579,17 +570,7 @@ impl GaitService for GaitServiceImpl {
         let (tx, rx) = mpsc::channel(16);
         let mut stop = self.lifecycle.stop_signal();
         let store = self.store.clone();
-        let config = self.config.clone();
-        let this_check = move |b: &pb::FrameBatch, n: u64| {
-            (b.frames.len() > config.max_batch_frames).then(|| ServiceError::ResourceExhausted {
-                field: "frames".into(),
-                message: format!(
-                    "message {n} carries {} frames, more than the limit of {} per batch",
-                    b.frames.len(),
-                    config.max_batch_frames
-                ),
-            })
-        };
+        let max_batch = self.config.max_batch_frames;
         let checkpoint_every = self.config.checkpoint_interval;
         tokio::spawn(
             async move {
@@ -618,7 +599,7 @@ impl GaitService for GaitServiceImpl {
                         }
                         Ok(Some(pb::JointAnglesRequest { msg: Some(Msg::Frames(b)) })) => b,
                     };
-                    if let Some(e) = this_check(&batch, message_no) {
+                    if let Err(e) = check_batch(&batch, max_batch, message_no) {
                         break End::Error(e);
                     }
                     let mut out = pb::AngleBatch {

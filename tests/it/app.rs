@@ -152,33 +152,9 @@ macro_rules! both_backends {
     };
 }
 
-fn q(q: &Option<gaitq::kinematics::Quat>) -> Option<pb::Quaternion> {
-    q.as_ref().map(|q| pb::Quaternion {
-        w: q.w as f32,
-        x: q.i as f32,
-        y: q.j as f32,
-        z: q.k as f32,
-    })
-}
-
 /// Frames `range` of a recording as wire frames (`seq` = index + 1).
 pub fn imu_frames(rec: &Recording, range: std::ops::Range<usize>) -> Vec<pb::ImuFrame> {
-    range
-        .map(|i| {
-            let o = &rec.frames[i].orientations;
-            pb::ImuFrame {
-                seq: i as u64 + 1,
-                timestamp_us: (rec.times[i] * 1e6).round() as i64,
-                pelvis: q(&o[0]),
-                left_thigh: q(&o[1]),
-                right_thigh: q(&o[2]),
-                left_shank: q(&o[3]),
-                right_shank: q(&o[4]),
-                left_foot: q(&o[5]),
-                right_foot: q(&o[6]),
-            }
-        })
-        .collect()
+    range.map(|i| gaitq::client::wire_frame(rec, i)).collect()
 }
 
 pub fn fixture(name: &str) -> Recording {
