@@ -338,3 +338,17 @@ pub fn angle_series(frames: &[pb::AngleFrame]) -> crate::formats::angles_csv::An
             .collect(),
     }
 }
+
+/// A stored calibration.
+pub async fn fetch_calibration(
+    server: &str,
+    calibration_id: &str,
+) -> Result<pb::Calibration, ReplayError> {
+    let mut client = connect(server).await?;
+    Ok(client
+        .get_calibration(pb::GetCalibrationRequest {
+            calibration_id: calibration_id.to_owned(),
+        })
+        .await?
+        .into_inner())
+}

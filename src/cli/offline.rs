@@ -558,7 +558,7 @@ pub fn render_analysis(
         generated_at,
         angles: Some(&analysis.angles),
         summary_rows: Vec::new(),
-        calibration: Some(&analysis.calibration),
+        calibration: Some((&analysis.calibration).into()),
         gait: analysis.gait.as_ref(),
         repetitions: analysis.repetitions,
         notes,

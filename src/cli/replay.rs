@@ -149,6 +149,25 @@ async fn session_report_async(
     use crate::kinematics::gait::{SideEvents, from_events};
     let s = fetch_session(server, session).await?;
     let frames = crate::client::fetch_session_angles(server, session).await?;
+    let cal = crate::client::fetch_calibration(server, &s.calibration_id).await?;
+    let calibration = crate::report::CalibrationView {
+        headline: format!(
+            "{} version {} · {} on {} frames · heading {:.1}° · pelvis forward axis {} · created {}",
+            cal.calibration_id,
+            cal.version,
+            pb::CalibrationMethod::try_from(cal.method).map_or("?", |m| m.as_str_name()),
+            cal.window_frames,
+            cal.heading_deg,
+            cal.pelvis_forward_axis,
+            cal.created_at
+        ),
+        sensors: cal
+            .quality
+            .iter()
+            .map(|q| (q.segment.clone(), q.stillness_deg, q.samples as usize))
+            .collect(),
+        warnings: cal.warnings.clone(),
+    };
     let angles = crate::client::angle_series(&frames);
     let events = |g: &Option<pb::SideGait>| SideEvents {
         initial_contacts: g
@@ -178,7 +197,7 @@ async fn session_report_async(
         generated_at,
         angles: Some(&angles),
         summary_rows: Vec::new(),
-        calibration: None,
+        calibration: Some(calibration),
         gait: gait.as_ref(),
         repetitions,
         notes: {

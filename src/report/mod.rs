@@ -15,6 +15,40 @@ const LEFT: &str = "#1f6fb4";
 const RIGHT: &str = "#d0342c";
 const KINDS: [JointKind; 3] = [JointKind::Hip, JointKind::Knee, JointKind::Ankle];
 
+/// What the report shows of a calibration, from the domain value or from
+/// a stored one fetched over the API.
+pub struct CalibrationView {
+    pub headline: String,
+    /// Per sensor: segment name, stillness in degrees, samples.
+    pub sensors: Vec<(String, f64, usize)>,
+    pub warnings: Vec<String>,
+}
+
+impl From<&Calibration> for CalibrationView {
+    fn from(c: &Calibration) -> CalibrationView {
+        CalibrationView {
+            headline: format!(
+                "{} on {} frames · heading {:.1}° · pelvis forward axis {}",
+                c.method.name(),
+                c.window_frames,
+                c.heading_rad.to_degrees(),
+                c.pelvis_forward_axis
+            ),
+            sensors: SEGMENTS
+                .iter()
+                .map(|s| {
+                    (
+                        s.name().to_owned(),
+                        c.quality[s.index()].stillness_deg,
+                        c.quality[s.index()].samples,
+                    )
+                })
+                .collect(),
+            warnings: c.warnings.clone(),
+        }
+    }
+}
+
 /// Everything a report can show; what is `None` is left out, and says so.
 pub struct Report<'a> {
     pub title: String,
@@ -24,7 +58,7 @@ pub struct Report<'a> {
     /// Per-angle figures when the frames themselves are not at hand (a
     /// stored session): `(column, min, max, mean)`.
     pub summary_rows: Vec<(String, f64, f64, f64)>,
-    pub calibration: Option<&'a Calibration>,
+    pub calibration: Option<CalibrationView>,
     pub gait: Option<&'a GaitAnalysis>,
     pub repetitions: Option<(Joint, usize)>,
     pub notes: Vec<String>,
@@ -286,23 +320,17 @@ impl Report<'_> {
     }
 
     fn calibration_section(&self, h: &mut String) {
-        let Some(c) = self.calibration else { return };
+        let Some(c) = &self.calibration else { return };
         let _ = write!(
             h,
-            "<h2>Calibration</h2><p>{} on {} frames · heading {:.1}° · pelvis forward axis {}</p><table><tr><th>sensor</th><th>stillness (°)</th><th>samples</th></tr>",
-            c.method.name(),
-            c.window_frames,
-            c.heading_rad.to_degrees(),
-            c.pelvis_forward_axis
+            "<h2>Calibration</h2><p>{}</p><table><tr><th>sensor</th><th>stillness (°)</th><th>samples</th></tr>",
+            esc(&c.headline)
         );
-        for s in SEGMENTS {
-            let q = c.quality[s.index()];
+        for (name, stillness, samples) in &c.sensors {
             let _ = write!(
                 h,
-                "<tr><td>{}</td><td>{:.3}</td><td>{}</td></tr>",
-                s.name(),
-                q.stillness_deg,
-                q.samples
+                "<tr><td>{}</td><td>{stillness:.3}</td><td>{samples}</td></tr>",
+                esc(name)
             );
         }
         h.push_str("</table>");

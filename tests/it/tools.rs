@@ -178,6 +178,7 @@ fn the_demo_runs_and_writes_its_report() {
     assert!(stdout.contains("(COMPLETED)"));
     let html = std::fs::read_to_string(&out).unwrap();
     assert!(html.contains("<h2>Gait cycle"), "the real trial is walking");
+    assert!(html.contains("<h2>Calibration</h2>"));
     assert_eq!(html.matches("<svg class=\"chart\"").count(), 18);
 }
 
@@ -226,5 +227,14 @@ async fn a_report_of_a_stored_session_has_its_curves_and_gait_cycles() {
     );
     assert_eq!(html.matches("<svg class=\"chart\"").count(), 18);
     assert!(html.contains("960 frames accepted"), "16 s at 60 Hz");
+    assert!(
+        html.contains("<h2>Calibration</h2>") && html.contains("version 1"),
+        "the stored calibration's quality"
+    );
+    assert_eq!(
+        html.matches("<tr><td>").count(),
+        9 + 7,
+        "9 ROM rows and 7 sensors"
+    );
     app.finish().await;
 }
