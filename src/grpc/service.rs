@@ -477,10 +477,14 @@ impl GaitService for GaitServiceImpl {
                 let _guard = guard;
                 let mut gate = FrameGate::default();
                 let mut message_no = 1;
+                // One wait for the stop signal for the whole stream: a new
+                // one per message would register with the channel each time.
+                let stopped = stop.wait_for(|s| *s);
+                tokio::pin!(stopped);
                 let end = loop {
                     let msg = tokio::select! {
                         biased;
-                        _ = stop.wait_for(|s| *s) => break End::Shutdown,
+                        _ = &mut stopped => break End::Shutdown,
                         m = inbound.message() => m,
                     };
                     message_no += 1;
@@ -583,10 +587,12 @@ impl GaitService for GaitServiceImpl {
                 let mut checkpoint: Option<Checkpoint> = None;
                 // Accepted frames not yet stored.
                 let mut pending: Vec<StoredFrame> = Vec::new();
+                let stopped = stop.wait_for(|s| *s);
+                tokio::pin!(stopped);
                 let end = loop {
                     let msg = tokio::select! {
                         biased;
-                        _ = stop.wait_for(|s| *s) => break End::Shutdown,
+                        _ = &mut stopped => break End::Shutdown,
                         m = inbound.message() => m,
                     };
                     message_no += 1;
