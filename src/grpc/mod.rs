@@ -16,6 +16,7 @@ mod convert;
 mod error;
 mod server;
 mod service;
+mod session_stream;
 
 pub use error::ServiceError;
 pub use server::{ServeError, ServerConfig, serve};

@@ -15,13 +15,12 @@ use crate::clock::{now_us, rfc3339};
 use crate::kinematics::{
     Calibration, CalibrationError, CalibrationMethod, CalibrationOptions, ForwardAxis, Solver,
 };
-use crate::session::{Admission, FrameGate, FrameOutcome, RawFrame, SessionState};
-use crate::storage::{Cursor, SessionRecord, SessionStatus, Store, StoredCalibration, StoredFrame};
-use std::time::Instant;
+use crate::session::{Admission, FrameGate, RawFrame, SessionState};
+use crate::storage::{Cursor, SessionRecord, SessionStatus, Store, StoredCalibration};
 use tokio::sync::mpsc;
 use tokio_stream::wrappers::ReceiverStream;
 use tonic::{Request, Response, Status, Streaming};
-use tracing::{Instrument, info, warn};
+use tracing::{Instrument, info};
 
 pub struct GaitServiceImpl {
     store: Store,
@@ -164,7 +163,11 @@ impl GaitServiceImpl {
 }
 
 /// A batch over the limit is RESOURCE_EXHAUSTED, naming the message.
-fn check_batch(batch: &pb::FrameBatch, max: usize, message_no: u64) -> Result<(), ServiceError> {
+pub(super) fn check_batch(
+    batch: &pb::FrameBatch,
+    max: usize,
+    message_no: u64,
+) -> Result<(), ServiceError> {
     if batch.frames.len() > max {
         return Err(ServiceError::ResourceExhausted {
             field: "frames".into(),
@@ -207,11 +210,11 @@ fn no_start_error(rpc: &str) -> ServiceError {
     )
 }
 
-fn second_start(message_no: u64) -> ServiceError {
+pub(super) fn second_start(message_no: u64) -> ServiceError {
     ServiceError::invalid("start", format!("message {message_no} is a second `start`"))
 }
 
-fn empty_message(message_no: u64) -> ServiceError {
+pub(super) fn empty_message(message_no: u64) -> ServiceError {
     ServiceError::invalid(
         "msg",
         format!("message {message_no} sets neither `start` nor `frames`"),
@@ -283,55 +286,6 @@ fn calibration_error(e: CalibrationError) -> ServiceError {
             ServiceError::invalid(format!("start.{field}"), reason)
         }
     }
-}
-
-/// A number in [0, 1) that differs from session to session.
-fn spread(id: &str) -> f64 {
-    use std::hash::{BuildHasher, BuildHasherDefault, DefaultHasher};
-    let h = BuildHasherDefault::<DefaultHasher>::default().hash_one(id);
-    (h >> 11) as f64 / (1u64 << 53) as f64
-}
-
-/// The gait figures cover at most the last this many frames of a session
-/// (an hour at 100 Hz), which bounds the memory and time they take.
-const MAX_ANALYSIS_FRAMES: usize = 360_000;
-
-/// Frames per stored chunk at most (128 bytes each).
-const CHUNK_FRAMES: usize = 8192;
-
-type Checkpoint =
-    tokio::task::JoinHandle<Result<(), (crate::storage::StorageError, Vec<StoredFrame>)>>;
-
-/// Waits for a checkpoint; if it failed, its frames go back to `pending`.
-async fn finish_checkpoint(
-    h: Checkpoint,
-    pending: &mut Vec<StoredFrame>,
-) -> Result<(), crate::storage::StorageError> {
-    match h.await {
-        Ok(Ok(())) => Ok(()),
-        Ok(Err((e, mut frames))) => {
-            frames.append(pending);
-            *pending = frames;
-            Err(e)
-        }
-        Err(join) => {
-            warn!(error = %join, "checkpoint task failed");
-            Ok(())
-        }
-    }
-}
-
-/// The session's gait figures, or repetitions, from its frames.
-fn session_figures(frames: &[StoredFrame]) -> Option<crate::kinematics::gait::SessionFigures> {
-    let times: Vec<f64> = frames.iter().map(|f| f.timestamp_us as f64 / 1e6).collect();
-    if times.windows(2).any(|w| w[1] <= w[0]) {
-        // Time stamps that do not increase cannot give durations.
-        return None;
-    }
-    let angles: Vec<crate::kinematics::FrameAngles> = frames.iter().map(|f| f.angles).collect();
-    let left: Vec<_> = frames.iter().map(|f| f.shanks[0]).collect();
-    let right: Vec<_> = frames.iter().map(|f| f.shanks[1]).collect();
-    crate::kinematics::gait::SessionFigures::of(&times, [&left, &right], &angles)
 }
 
 /// How a stream ended.
@@ -547,7 +501,13 @@ impl GaitService for GaitServiceImpl {
         Ok(Response::new(ReceiverStream::new(rx)))
     }
 
-    type ComputeJointAnglesStream = ReceiverStream<Result<pb::JointAnglesResponse, Status>>;
+    type ComputeJointAnglesStream = std::pin::Pin<
+        Box<
+            dyn tokio_stream::Stream<Item = Result<pb::JointAnglesResponse, Status>>
+                + Send
+                + 'static,
+        >,
+    >;
 
     #[tracing::instrument(skip_all, fields(rpc = "ComputeJointAngles", patient_id = tracing::field::Empty, session_id = tracing::field::Empty, calibration_id = tracing::field::Empty))]
     async fn compute_joint_angles(
@@ -566,158 +526,22 @@ impl GaitService for GaitServiceImpl {
         };
         let span = tracing::Span::current();
         span.record("patient_id", start.patient_id.as_str());
-        let (mut record, solver) = self.open_session(&start).await?;
+        let (record, solver) = self.open_session(&start).await?;
         span.record("session_id", record.session_id.as_str());
         span.record("calibration_id", record.calibration_id.as_str());
         info!(resumed = start.resume_session_id.is_some(), "session open");
 
-        let (tx, rx) = mpsc::channel(16);
-        let mut stop = self.lifecycle.stop_signal();
-        let store = self.store.clone();
-        let max_batch = self.config.max_batch_frames;
-        let checkpoint_every = self.config.checkpoint_interval;
-        tokio::spawn(
-            async move {
-                let _guard = guard;
-                let mut message_no = 1;
-                let mut last_checkpoint = Instant::now();
-                // Sessions that start together spread their first checkpoint
-                // over the interval instead of writing all at once.
-                let mut next_checkpoint = checkpoint_every.mul_f64(0.5 + spread(&record.session_id));
-                let mut checkpoint: Option<Checkpoint> = None;
-                // Accepted frames not yet stored.
-                let mut pending: Vec<StoredFrame> = Vec::new();
-                let stopped = stop.wait_for(|s| *s);
-                tokio::pin!(stopped);
-                let end = loop {
-                    let msg = tokio::select! {
-                        biased;
-                        _ = &mut stopped => break End::Shutdown,
-                        m = inbound.message() => m,
-                    };
-                    message_no += 1;
-                    let batch = match msg {
-                        Err(status) => break End::ClientGone(status.to_string()),
-                        Ok(None) => break End::Completed,
-                        Ok(Some(pb::JointAnglesRequest { msg: None })) => break End::Error(empty_message(message_no)),
-                        Ok(Some(pb::JointAnglesRequest { msg: Some(Msg::Start(_)) })) => {
-                            break End::Error(second_start(message_no));
-                        }
-                        Ok(Some(pb::JointAnglesRequest { msg: Some(Msg::Frames(b)) })) => b,
-                    };
-                    if let Err(e) = check_batch(&batch, max_batch, message_no) {
-                        break End::Error(e);
-                    }
-                    let mut out = pb::AngleBatch {
-                        frames: Vec::with_capacity(batch.frames.len()),
-                        session_id: if message_no == 2 { record.session_id.clone() } else { String::new() },
-                        ..Default::default()
-                    };
-                    for f in &batch.frames {
-                        let raw = RawFrame::from(f);
-                        match record.state.ingest(&solver, &raw) {
-                            FrameOutcome::Angles(a, segments) => {
-                                out.frames.push(convert::angle_frame(&raw, &a));
-                                pending.push(StoredFrame::new(raw.seq, raw.timestamp_us, a, &segments));
-                            }
-                            FrameOutcome::Duplicate => out.duplicates += 1,
-                            FrameOutcome::Rejected(reason) => out.rejected.push(pb::RejectedFrame { seq: raw.seq, reason }),
-                        }
-                    }
-                    let response = pb::JointAnglesResponse {
-                        msg: Some(pb::joint_angles_response::Msg::Angles(out)),
-                    };
-                    if tx.send(Ok(response)).await.is_err() {
-                        break End::ClientGone("stopped reading responses".into());
-                    }
-                    // Checkpoint in the background, one at a time, so that a
-                    // slow write never holds up this stream's frames.
-                    // A fast stream checkpoints by size too; if it outruns the
-                    // storage, it waits for the write in flight (backpressure).
-                    let due = last_checkpoint.elapsed() >= next_checkpoint || pending.len() >= CHUNK_FRAMES;
-                    if pending.len() >= 4 * CHUNK_FRAMES
-                        && let Some(h) = checkpoint.take()
-                        && let Err(e) = finish_checkpoint(h, &mut pending).await
-                    {
-                        break End::Error(e.into());
-                    }
-                    if due && checkpoint.as_ref().is_none_or(|h| h.is_finished()) {
-                        // Finished already, so this does not wait.
-                        if let Some(h) = checkpoint.take()
-                            && let Err(e) = finish_checkpoint(h, &mut pending).await
-                        {
-                            break End::Error(e.into());
-                        }
-                        last_checkpoint = Instant::now();
-                        next_checkpoint = checkpoint_every;
-                        let (store, snapshot, frames) = (store.clone(), record.clone(), std::mem::take(&mut pending));
-                        checkpoint = Some(tokio::spawn(async move {
-                            match store.save_session_with_frames(&snapshot, &frames).await {
-                                Ok(()) => Ok(()),
-                                Err(e) => Err((e, frames)),
-                            }
-                        }));
-                    }
-                };
-                // The final save must not be overtaken by a checkpoint; a
-                // failed checkpoint's frames go into the final save.
-                if let Some(h) = checkpoint.take()
-                    && let Err(e) = finish_checkpoint(h, &mut pending).await
-                {
-                    warn!(error = %e, "a checkpoint failed; its frames go with the final save");
-                }
-                record.status = match end {
-                    End::Completed => SessionStatus::Completed,
-                    _ => SessionStatus::Interrupted,
-                };
-                record.ended_at_us = Some(now_us());
-                // Gait figures (or repetitions) over every frame of the session.
-                match store.load_frames_tail(&record.session_id, MAX_ANALYSIS_FRAMES.saturating_sub(pending.len())).await {
-                    Ok(mut frames) => {
-                        frames.extend_from_slice(&pending);
-                        let excess = frames.len().saturating_sub(MAX_ANALYSIS_FRAMES);
-                        frames.drain(..excess);
-                        // CPU work over the whole session: off the async threads.
-                        let figures = tokio::task::spawn_blocking(move || session_figures(&frames)).await;
-                        record.state.figures = figures.unwrap_or(None);
-                    }
-                    Err(e) => warn!(error = %e, "stored frames unreadable; the summary has no gait figures"),
-                }
-                if let Err(e) = store.save_session_with_frames(&record, &pending).await {
-                    let _ = tx.send(Err(ServiceError::from(e).into())).await;
-                    return;
-                }
-                info!(
-                    status = record.status.as_str(),
-                    accepted = record.state.accepted,
-                    rejected = record.state.rejected,
-                    duplicate = record.state.duplicate,
-                    "session saved"
-                );
-                match end {
-                    End::Completed => {
-                        let summary = pb::JointAnglesResponse {
-                            msg: Some(pb::joint_angles_response::Msg::Summary(convert::session_summary(&record))),
-                        };
-                        let _ = tx.send(Ok(summary)).await;
-                    }
-                    End::ClientGone(why) => warn!(%why, "client left mid-session"),
-                    End::Error(e) => {
-                        let _ = tx.send(Err(e.into())).await;
-                    }
-                    End::Shutdown => {
-                        let _ = tx
-                            .send(Err(Status::unavailable(format!(
-                                "{SHUTDOWN_MESSAGE}: session {} was saved as interrupted and can be resumed",
-                                record.session_id
-                            ))))
-                            .await;
-                    }
-                }
-            }
-            .instrument(span.clone()),
+        let live = super::session_stream::Live::new(
+            self.store.clone(),
+            record,
+            solver,
+            self.config.checkpoint_interval,
+            self.config.max_batch_frames,
+            span.clone(),
+            guard,
         );
-        Ok(Response::new(ReceiverStream::new(rx)))
+        let stream = super::session_stream::stream(live, inbound, self.lifecycle.stop_signal());
+        Ok(Response::new(Box::pin(stream)))
     }
 
     #[tracing::instrument(skip_all, fields(rpc = "RegisterPatient"))]
