@@ -56,6 +56,10 @@ struct Totals {
     frames: AtomicU64,
     errors: AtomicU64,
     rejected: AtomicU64,
+    /// Microseconds from the start to the last angle batch of any stream.
+    last_batch_us: AtomicU64,
+    /// The longest wait from a stream's last angle batch to its summary, µs.
+    summary_wait_us: AtomicU64,
 }
 
 /// Process CPU seconds (user + system) and peak resident memory (kB).
@@ -175,7 +179,7 @@ async fn run(args: LoadArgs) -> Result<()> {
             args.rate,
             args.batch,
             args.max_frames,
-            deadline,
+            (started, deadline),
             totals.clone(),
             latencies.clone(),
             // Spread the streams' phases over one send period.
@@ -217,10 +221,17 @@ async fn run(args: LoadArgs) -> Result<()> {
         elapsed,
         connections
     );
+    let streaming = totals.last_batch_us.load(Ordering::Relaxed) as f64 / 1e6;
     println!("  frames answered      {frames}");
     println!(
-        "  throughput           {:.0} frames/s",
+        "  throughput           {:.0} frames/s while streaming ({:.2} s to the last angle batch); {:.0} frames/s over the whole run",
+        frames as f64 / streaming.max(1e-9),
+        streaming,
         frames as f64 / elapsed
+    );
+    println!(
+        "  summary              at most {:.3} s after a stream's last angle batch (saving, gait figures)",
+        totals.summary_wait_us.load(Ordering::Relaxed) as f64 / 1e6
     );
     println!(
         "  latency (ms)         p50 {:.3}   p99 {:.3}   p99.9 {:.3}   max {:.3}   ({} messages)",
@@ -259,7 +270,7 @@ async fn one_stream(
     rate: f64,
     batch: usize,
     max_frames: u64,
-    deadline: Instant,
+    (started, deadline): (Instant, Instant),
     totals: Arc<Totals>,
     latencies: Arc<Mutex<Vec<u32>>>,
     phase: Duration,
@@ -328,6 +339,7 @@ async fn one_stream(
     });
     let mut mine = Vec::new();
     let mut ok = false;
+    let mut last_batch: Option<Instant> = None;
     while let Some(msg) = responses.next().await {
         match msg {
             Ok(pb::JointAnglesResponse {
@@ -343,10 +355,19 @@ async fn one_stream(
                 totals
                     .rejected
                     .fetch_add(b.rejected.len() as u64, Ordering::Relaxed);
+                last_batch = Some(Instant::now());
             }
             Ok(pb::JointAnglesResponse {
                 msg: Some(Out::Summary(_)),
-            }) => ok = true,
+            }) => {
+                ok = true;
+                if let Some(t) = last_batch {
+                    let wait = t.elapsed().as_micros() as u64;
+                    totals.summary_wait_us.fetch_max(wait, Ordering::Relaxed);
+                    let at = t.duration_since(started).as_micros() as u64;
+                    totals.last_batch_us.fetch_max(at, Ordering::Relaxed);
+                }
+            }
             Ok(_) => {}
             Err(e) => {
                 eprintln!("stream: {e}");
