@@ -238,3 +238,57 @@ async fn a_report_of_a_stored_session_has_its_curves_and_gait_cycles() {
     );
     app.finish().await;
 }
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn the_load_generator_runs_bounded_and_reports() {
+    let app = spawn_app(Backend::Sqlite).await.unwrap();
+    let server = format!("http://{}", app.addr);
+    let o = tokio::task::spawn_blocking(move || {
+        Command::new(env!("CARGO_BIN_EXE_gaitq"))
+            .args([
+                "load",
+                "--server",
+                &server,
+                "--streams",
+                "3",
+                "--rate",
+                "100",
+                "--batch",
+                "5",
+                "--duration",
+                "1",
+            ])
+            .output()
+            .unwrap()
+    })
+    .await
+    .unwrap();
+    let out = String::from_utf8_lossy(&o.stdout);
+    assert!(
+        o.status.success(),
+        "{out}\n{}",
+        String::from_utf8_lossy(&o.stderr)
+    );
+    let frames: u64 = out
+        .lines()
+        .find(|l| l.contains("frames answered"))
+        .unwrap()
+        .split_whitespace()
+        .last()
+        .unwrap()
+        .parse()
+        .unwrap();
+    // 3 streams × 20 or 21 ticks (one at t = 0, then every 50 ms up to the
+    // 1 s deadline) × 5 frames.
+    assert!((300..=315).contains(&frames), "{out}");
+    assert!(out.contains("errors               0"), "{out}");
+    assert!(out.contains("p99"), "{out}");
+    // Loopback only.
+    let o = Command::new(env!("CARGO_BIN_EXE_gaitq"))
+        .args(["load", "--server", "http://10.0.0.1:50051"])
+        .output()
+        .unwrap();
+    assert!(!o.status.success());
+    assert!(String::from_utf8_lossy(&o.stderr).contains("loopback"));
+    app.finish().await;
+}
