@@ -274,33 +274,30 @@ pub fn stream(
             },
             Some(Ok(Some(req))) => {
                 let live = st.slot.0.as_mut().expect("checked at the top");
-                let failure = match req.msg {
-                    None => Some(super::service::empty_message(n)),
-                    Some(Msg::Start(_)) => Some(super::service::second_start(n)),
+                // A batch is answered here; anything else ends the stream.
+                let failure: ServiceError = match req.msg {
+                    None => super::service::empty_message(n),
+                    Some(Msg::Start(_)) => super::service::second_start(n),
                     Some(Msg::Frames(batch)) => {
                         match super::service::check_batch(&batch, live.max_batch, n) {
-                            Err(e) => Some(e),
+                            Err(e) => e,
                             Ok(()) => {
                                 let out = live.ingest(&batch, n == 2);
                                 match live.maybe_checkpoint().await {
                                     Ok(()) => {
+                                        let angles = pb::joint_angles_response::Msg::Angles(out);
                                         return Some((
-                                            Ok(pb::JointAnglesResponse {
-                                                msg: Some(pb::joint_angles_response::Msg::Angles(
-                                                    out,
-                                                )),
-                                            }),
+                                            Ok(pb::JointAnglesResponse { msg: Some(angles) }),
                                             st,
                                         ));
                                     }
-                                    Err(e) => Some(ServiceError::from(e)),
+                                    Err(e) => e.into(),
                                 }
                             }
                         }
                     }
                 };
-                let e = failure.expect("every other branch returned");
-                let status: Status = e.into();
+                let status: Status = failure.into();
                 match finish_detached(ended(&mut st), SessionStatus::Interrupted).await {
                     Ok(_) => Err(status),
                     Err(e) => Err(ServiceError::from(e).into()),
