@@ -7,7 +7,6 @@ use crate::formats::Recording;
 use crate::grpc::pb::{
     self, gait_service_client::GaitServiceClient, joint_angles_response::Msg as Out,
 };
-use crate::kinematics::Quat;
 use std::time::Duration;
 use tokio::sync::mpsc;
 use tokio_stream::StreamExt;
@@ -55,30 +54,7 @@ pub struct ReplayOutcome {
     pub reconnects: u32,
 }
 
-fn quaternion(q: &Option<Quat>) -> Option<pb::Quaternion> {
-    q.map(|q| pb::Quaternion {
-        w: q.w as f32,
-        x: q.i as f32,
-        y: q.j as f32,
-        z: q.k as f32,
-    })
-}
-
-/// Frame `i` of a recording on the wire: `seq = i + 1`.
-pub fn wire_frame(rec: &Recording, i: usize) -> pb::ImuFrame {
-    let o = &rec.frames[i].orientations;
-    pb::ImuFrame {
-        seq: i as u64 + 1,
-        timestamp_us: (rec.times[i] * 1e6).round() as i64,
-        pelvis: quaternion(&o[0]),
-        left_thigh: quaternion(&o[1]),
-        right_thigh: quaternion(&o[2]),
-        left_shank: quaternion(&o[3]),
-        right_shank: quaternion(&o[4]),
-        left_foot: quaternion(&o[5]),
-        right_foot: quaternion(&o[6]),
-    }
-}
+pub use crate::grpc::convert::{angle_series, imu_frame as wire_frame};
 
 async fn connect(server: &str) -> Result<GaitServiceClient<Channel>, ReplayError> {
     let channel = Channel::from_shared(server.to_owned())
@@ -313,30 +289,6 @@ pub async fn fetch_session_angles(
         out.extend(b?.frames);
     }
     Ok(out)
-}
-
-/// Angle frames from the wire as an angle series (time from `timestamp_us`).
-pub fn angle_series(frames: &[pb::AngleFrame]) -> crate::formats::angles_csv::AngleSeries {
-    let j = |a: &Option<pb::JointAngles>| {
-        a.as_ref()
-            .map(|a| [a.flexion, a.adduction, a.internal_rotation])
-    };
-    crate::formats::angles_csv::AngleSeries {
-        times: frames.iter().map(|f| f.timestamp_us as f64 / 1e6).collect(),
-        frames: frames
-            .iter()
-            .map(|f| crate::kinematics::FrameAngles {
-                joints: [
-                    j(&f.left_hip),
-                    j(&f.right_hip),
-                    j(&f.left_knee),
-                    j(&f.right_knee),
-                    j(&f.left_ankle),
-                    j(&f.right_ankle),
-                ],
-            })
-            .collect(),
-    }
 }
 
 /// A stored calibration.

@@ -85,19 +85,7 @@ pub fn compare(a: &AngleSeries, b: &AngleSeries, cycles: usize) -> Vec<AngleComp
                 if *t < lo || *t > hi {
                     continue;
                 }
-                let i = b.times.partition_point(|&x| x < *t);
-                let v = if i < b.times.len() && b.times[i] == *t {
-                    bv[i]
-                } else if i > 0 && i < b.times.len() {
-                    match (bv[i - 1], bv[i]) {
-                        (Some(p), Some(q)) => {
-                            Some(p + (q - p) * (t - b.times[i - 1]) / (b.times[i] - b.times[i - 1]))
-                        }
-                        _ => None,
-                    }
-                } else {
-                    None
-                };
+                let v = crate::kinematics::metrics::interpolate(&b.times, &bv, *t);
                 if let (Some(x), Some(y)) = (av, v) {
                     pairs.push((*t, x, y));
                 }

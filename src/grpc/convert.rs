@@ -240,3 +240,45 @@ pub fn stored_angle_frame(f: &crate::storage::StoredFrame) -> pb::AngleFrame {
     };
     angle_frame(&raw, &f.angles)
 }
+
+/// Frame `i` of a recording on the wire (what a gateway sends): `seq = i + 1`.
+pub fn imu_frame(rec: &crate::formats::Recording, i: usize) -> pb::ImuFrame {
+    let o = &rec.frames[i].orientations;
+    let q = |k: usize| o[k].as_ref().map(quaternion);
+    pb::ImuFrame {
+        seq: i as u64 + 1,
+        timestamp_us: (rec.times[i] * 1e6).round() as i64,
+        pelvis: q(0),
+        left_thigh: q(1),
+        right_thigh: q(2),
+        left_shank: q(3),
+        right_shank: q(4),
+        left_foot: q(5),
+        right_foot: q(6),
+    }
+}
+
+/// Angle frames from the wire as an angle series (time from `timestamp_us`):
+/// the inverse of [`angle_frame`].
+pub fn angle_series(frames: &[pb::AngleFrame]) -> crate::formats::angles_csv::AngleSeries {
+    let j = |a: &Option<pb::JointAngles>| {
+        a.as_ref()
+            .map(|a| [a.flexion, a.adduction, a.internal_rotation])
+    };
+    crate::formats::angles_csv::AngleSeries {
+        times: frames.iter().map(|f| f.timestamp_us as f64 / 1e6).collect(),
+        frames: frames
+            .iter()
+            .map(|f| FrameAngles {
+                joints: [
+                    j(&f.left_hip),
+                    j(&f.right_hip),
+                    j(&f.left_knee),
+                    j(&f.right_knee),
+                    j(&f.left_ankle),
+                    j(&f.right_ankle),
+                ],
+            })
+            .collect(),
+    }
+}

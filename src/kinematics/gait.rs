@@ -16,6 +16,7 @@
 //! through the unsmoothed samples around it. (Aminian et al. 2002; Salarian
 //! et al. 2004.)
 
+use super::metrics::interpolate;
 use super::{AngleKind, FrameAngles, Joint, JointKind, Quat, Side};
 
 /// Sagittal angular velocity (rad/s) of a segment at every sample; `None`
@@ -198,21 +199,6 @@ pub struct GaitAnalysis {
     /// Per joint kind (hip, knee, ankle) and angle: the symmetry index of
     /// range of motion of the mean cycle, `100·|L−R| / ((L+R)/2)` percent.
     pub rom_symmetry_pct: [[f64; 3]; 3],
-}
-
-fn interpolate(times: &[f64], values: &[Option<f64>], t: f64) -> Option<f64> {
-    let i = times.partition_point(|&x| x < t);
-    if i == 0 || i >= times.len() {
-        // Only an exact hit on the first or past the last sample.
-        return if i < times.len() && (times[i] - t).abs() < 1e-12 {
-            values[i]
-        } else {
-            None
-        };
-    }
-    let (t0, t1) = (times[i - 1], times[i]);
-    let (v0, v1) = (values[i - 1]?, values[i]?);
-    Some(v0 + (v1 - v0) * (t - t0) / (t1 - t0))
 }
 
 /// One side's figures from known events (the cycle curves from `angles`).

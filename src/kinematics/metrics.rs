@@ -106,6 +106,31 @@ pub fn cmc(cycles: &[Vec<Vec<f64>>]) -> Result<f64, MetricError> {
     Ok(radicand.sqrt())
 }
 
+/// The value of a sampled series at `t`, linearly interpolated between the
+/// samples around it; a sample at exactly `t` is taken as it is. `None`
+/// outside the samples or next to a missing value.
+///
+/// ```
+/// use gaitq::kinematics::metrics::interpolate;
+/// let (t, v) = ([0.0, 1.0, 2.0], [Some(0.0), Some(10.0), None]);
+/// assert!((interpolate(&t, &v, 0.25).unwrap() - 2.5).abs() < 1e-12);
+/// assert_eq!(interpolate(&t, &v, 1.0), Some(10.0));
+/// assert_eq!(interpolate(&t, &v, 1.5), None);
+/// assert_eq!(interpolate(&t, &v, 2.5), None);
+/// ```
+pub fn interpolate(times: &[f64], values: &[Option<f64>], t: f64) -> Option<f64> {
+    let i = times.partition_point(|&x| x < t);
+    if i < times.len() && times[i] == t {
+        return values[i];
+    }
+    if i == 0 || i >= times.len() {
+        return None;
+    }
+    let (t0, t1) = (times[i - 1], times[i]);
+    let (v0, v1) = (values[i - 1]?, values[i]?);
+    Some(v0 + (v1 - v0) * (t - t0) / (t1 - t0))
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
