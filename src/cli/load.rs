@@ -49,6 +49,18 @@ pub struct LoadArgs {
     /// Patient id prefix.
     #[arg(long, default_value = "load")]
     pub patient_prefix: String,
+    /// Also write the latency second by second (by send time) to this CSV:
+    /// `second,messages,p50_ms,p99_ms,max_ms`.
+    #[arg(long)]
+    pub timeline: Option<std::path::PathBuf>,
+}
+
+/// One answered message: when it was sent (ms from the start) and how
+/// long its answer took (µs).
+#[derive(Clone, Copy)]
+struct Sample {
+    sent_ms: u32,
+    latency_us: u32,
 }
 
 #[derive(Default)]
@@ -164,7 +176,7 @@ async fn run(args: LoadArgs) -> Result<()> {
     );
 
     let totals = Arc::new(Totals::default());
-    let latencies = Arc::new(Mutex::new(Vec::<u32>::new()));
+    let latencies = Arc::new(Mutex::new(Vec::<Sample>::new()));
     let usage_before = args.server_pid.and_then(process_usage);
     let started = Instant::now();
     let deadline = started + Duration::from_secs_f64(args.duration);
@@ -199,15 +211,14 @@ async fn run(args: LoadArgs) -> Result<()> {
     let elapsed = started.elapsed().as_secs_f64();
     let usage_after = args.server_pid.and_then(process_usage);
 
-    let mut lat = std::mem::take(&mut *latencies.lock().await);
+    let samples = std::mem::take(&mut *latencies.lock().await);
+    if let Some(path) = &args.timeline {
+        std::fs::write(path, timeline_csv(&samples))
+            .with_context(|| format!("writing {}", path.display()))?;
+    }
+    let mut lat: Vec<u32> = samples.iter().map(|s| s.latency_us).collect();
     lat.sort_unstable();
-    let pct = |p: f64| -> f64 {
-        if lat.is_empty() {
-            return f64::NAN;
-        }
-        let i = ((p * lat.len() as f64).ceil() as usize).clamp(1, lat.len()) - 1;
-        f64::from(lat[i]) / 1000.0
-    };
+    let pct = |p: f64| percentile_ms(&lat, p);
     let frames = totals.frames.load(Ordering::Relaxed);
     println!(
         "load: {} streams, {} Hz, {} frames/message, {:.1} s, {} connection(s)",
@@ -272,7 +283,7 @@ async fn one_stream(
     max_frames: u64,
     (started, deadline): (Instant, Instant),
     totals: Arc<Totals>,
-    latencies: Arc<Mutex<Vec<u32>>>,
+    latencies: Arc<Mutex<Vec<Sample>>>,
     phase: Duration,
 ) {
     let (tx, rx) = mpsc::channel::<pb::JointAnglesRequest>(4);
@@ -347,7 +358,13 @@ async fn one_stream(
             }) => {
                 let t0 = sent.lock().unwrap().pop_front();
                 if let Some(t0) = t0 {
-                    mine.push(t0.elapsed().as_micros().min(u128::from(u32::MAX)) as u32);
+                    let clamp = |d: Duration, scale: u128| {
+                        (d.as_nanos() / scale).min(u128::from(u32::MAX)) as u32
+                    };
+                    mine.push(Sample {
+                        sent_ms: clamp(t0.saturating_duration_since(started), 1_000_000),
+                        latency_us: clamp(t0.elapsed(), 1_000),
+                    });
                 }
                 totals
                     .frames
@@ -380,4 +397,38 @@ async fn one_stream(
         totals.errors.fetch_add(1, Ordering::Relaxed);
     }
     latencies.lock().await.extend(mine);
+}
+
+/// The `p` quantile (nearest rank) of sorted microseconds, in ms.
+fn percentile_ms(sorted_us: &[u32], p: f64) -> f64 {
+    match sorted_us.len() {
+        0 => f64::NAN,
+        n => f64::from(sorted_us[((p * n as f64).ceil() as usize).clamp(1, n) - 1]) / 1000.0,
+    }
+}
+
+/// Latency by second of send time, as CSV.
+fn timeline_csv(samples: &[Sample]) -> String {
+    let seconds = samples
+        .iter()
+        .map(|s| s.sent_ms / 1000)
+        .max()
+        .map_or(0, |m| m as usize + 1);
+    let mut by_second = vec![Vec::new(); seconds];
+    for s in samples {
+        by_second[(s.sent_ms / 1000) as usize].push(s.latency_us);
+    }
+    let mut out = String::from("second,messages,p50_ms,p99_ms,max_ms\n");
+    for (second, mut lat) in by_second.into_iter().enumerate() {
+        lat.sort_unstable();
+        let at = |p: f64| percentile_ms(&lat, p);
+        out += &format!(
+            "{second},{},{:.3},{:.3},{:.3}\n",
+            lat.len(),
+            at(0.5),
+            at(0.99),
+            at(1.0)
+        );
+    }
+    out
 }

@@ -243,6 +243,8 @@ async fn a_report_of_a_stored_session_has_its_curves_and_gait_cycles() {
 async fn the_load_generator_runs_bounded_and_reports() {
     let app = spawn_app(Backend::Sqlite).await.unwrap();
     let server = format!("http://{}", app.addr);
+    let timeline = tmp("timeline.csv");
+    let timeline_arg = timeline.to_str().unwrap().to_owned();
     let o = tokio::task::spawn_blocking(move || {
         Command::new(env!("CARGO_BIN_EXE_gaitq"))
             .args([
@@ -257,6 +259,8 @@ async fn the_load_generator_runs_bounded_and_reports() {
                 "5",
                 "--duration",
                 "1",
+                "--timeline",
+                &timeline_arg,
             ])
             .output()
             .unwrap()
@@ -283,6 +287,19 @@ async fn the_load_generator_runs_bounded_and_reports() {
     assert!((300..=315).contains(&frames), "{out}");
     assert!(out.contains("errors               0"), "{out}");
     assert!(out.contains("p99"), "{out}");
+    // The timeline holds every answered message, by second of send time.
+    let csv = std::fs::read_to_string(&timeline).unwrap();
+    let mut lines = csv.lines();
+    assert_eq!(lines.next(), Some("second,messages,p50_ms,p99_ms,max_ms"));
+    let rows: Vec<Vec<f64>> = lines
+        .map(|l| l.split(',').map(|v| v.parse().unwrap()).collect())
+        .collect();
+    assert!((1..=2).contains(&rows.len()), "{csv}");
+    let messages: f64 = rows.iter().map(|r| r[1]).sum();
+    assert_eq!(messages as u64 * 5, frames, "{csv}");
+    for r in &rows {
+        assert!(r[2] <= r[3] && r[3] <= r[4] && r[2] > 0.0, "{csv}");
+    }
     // Loopback only.
     let o = Command::new(env!("CARGO_BIN_EXE_gaitq"))
         .args(["load", "--server", "http://10.0.0.1:50051"])
