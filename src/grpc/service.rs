@@ -16,7 +16,10 @@ use crate::kinematics::{
     Calibration, CalibrationError, CalibrationMethod, CalibrationOptions, ForwardAxis, Solver,
 };
 use crate::session::{Admission, FrameGate, RawFrame, SessionState};
-use crate::storage::{Cursor, SessionRecord, SessionStatus, Store, StoredCalibration};
+use crate::storage::{
+    CheckpointWriter, Cursor, SessionRecord, SessionStatus, Store, StoredCalibration,
+};
+use std::time::Duration;
 use tokio::sync::mpsc;
 use tokio_stream::wrappers::ReceiverStream;
 use tonic::{Request, Response, Status, Streaming};
@@ -24,13 +27,19 @@ use tracing::{Instrument, info};
 
 pub struct GaitServiceImpl {
     store: Store,
+    checkpoints: CheckpointWriter,
     config: ServerConfig,
     lifecycle: Lifecycle,
 }
 
 impl GaitServiceImpl {
+    /// Must run inside a Tokio runtime: it starts the checkpoint writer.
     pub fn new(store: Store, config: ServerConfig, lifecycle: Lifecycle) -> Self {
+        // Sessions spread their checkpoints over the interval, so a round
+        // gathers about a twentieth of the open sessions.
+        let linger = (config.checkpoint_interval / 20).min(Duration::from_millis(250));
         GaitServiceImpl {
+            checkpoints: CheckpointWriter::spawn(store.clone(), linger),
             store,
             config,
             lifecycle,
@@ -533,6 +542,7 @@ impl GaitService for GaitServiceImpl {
 
         let live = super::session_stream::Live::new(
             self.store.clone(),
+            self.checkpoints.clone(),
             record,
             solver,
             self.config.checkpoint_interval,

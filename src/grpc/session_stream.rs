@@ -18,7 +18,10 @@ use crate::clock::now_us;
 use crate::kinematics::Solver;
 use crate::kinematics::gait::SessionFigures;
 use crate::session::{FrameOutcome, RawFrame};
-use crate::storage::{SessionRecord, SessionStatus, StorageError, Store, StoredFrame};
+use crate::storage::{
+    CheckpointResult, CheckpointWriter, PendingCheckpoint, SessionRecord, SessionStatus,
+    StorageError, Store, StoredFrame,
+};
 use std::time::{Duration, Instant};
 use tokio::sync::watch;
 use tonic::{Status, Streaming};
@@ -31,11 +34,10 @@ const CHUNK_FRAMES: usize = 8192;
 /// (an hour at 100 Hz), which bounds the memory and time they take.
 const MAX_ANALYSIS_FRAMES: usize = 360_000;
 
-type Checkpoint = tokio::task::JoinHandle<Result<(), (StorageError, Vec<StoredFrame>)>>;
-
 /// A session that is streaming.
 pub struct Live {
     pub store: Store,
+    pub checkpoints: CheckpointWriter,
     pub record: SessionRecord,
     pub solver: Solver,
     pub checkpoint_every: Duration,
@@ -44,14 +46,16 @@ pub struct Live {
     /// Counts this stream as open until the session is saved.
     _guard: StreamGuard,
     pending: Vec<StoredFrame>,
-    checkpoint: Option<Checkpoint>,
+    checkpoint: Option<PendingCheckpoint>,
     last_checkpoint: Instant,
     next_checkpoint: Duration,
 }
 
 impl Live {
+    #[allow(clippy::too_many_arguments)]
     pub fn new(
         store: Store,
+        checkpoints: CheckpointWriter,
         record: SessionRecord,
         solver: Solver,
         checkpoint_every: Duration,
@@ -64,6 +68,7 @@ impl Live {
         let next_checkpoint = checkpoint_every.mul_f64(0.5 + spread(&record.session_id));
         Live {
             store,
+            checkpoints,
             record,
             solver,
             checkpoint_every,
@@ -109,31 +114,31 @@ impl Live {
     /// stream that outruns the storage waits for the write in flight.
     async fn maybe_checkpoint(&mut self) -> Result<(), StorageError> {
         if self.pending.len() >= 4 * CHUNK_FRAMES
-            && let Some(h) = self.checkpoint.take()
+            && let Some(p) = self.checkpoint.take()
         {
-            finish_checkpoint(h, &mut self.pending).await?;
+            settle(p.result().await, &mut self.pending)?;
         }
         let due = self.last_checkpoint.elapsed() >= self.next_checkpoint
             || self.pending.len() >= CHUNK_FRAMES;
-        if due && self.checkpoint.as_ref().is_none_or(|h| h.is_finished()) {
-            // Finished already, so this does not wait.
-            if let Some(h) = self.checkpoint.take() {
-                finish_checkpoint(h, &mut self.pending).await?;
-            }
-            self.last_checkpoint = Instant::now();
-            self.next_checkpoint = self.checkpoint_every;
-            let (store, snapshot, frames) = (
-                self.store.clone(),
-                self.record.clone(),
-                std::mem::take(&mut self.pending),
-            );
-            self.checkpoint = Some(tokio::spawn(async move {
-                match store.save_session_with_frames(&snapshot, &frames).await {
-                    Ok(()) => Ok(()),
-                    Err(e) => Err((e, frames)),
-                }
-            }));
+        if !due {
+            return Ok(());
         }
+        if let Some(p) = self.checkpoint.as_mut() {
+            match p.try_result() {
+                // Still in flight: the next batch asks again.
+                None => return Ok(()),
+                Some(r) => {
+                    self.checkpoint = None;
+                    settle(r, &mut self.pending)?;
+                }
+            }
+        }
+        self.last_checkpoint = Instant::now();
+        self.next_checkpoint = self.checkpoint_every;
+        // The next checkpoint will hold about as many frames as this one.
+        let next = Vec::with_capacity(self.pending.len());
+        let frames = std::mem::replace(&mut self.pending, next);
+        self.checkpoint = Some(self.checkpoints.submit(self.record.clone(), frames));
         Ok(())
     }
 
@@ -141,8 +146,8 @@ impl Live {
     async fn finish(mut self, status: SessionStatus) -> Result<SessionRecord, StorageError> {
         // The final save must not be overtaken by a checkpoint; a failed
         // checkpoint's frames go into the final save.
-        if let Some(h) = self.checkpoint.take()
-            && let Err(e) = finish_checkpoint(h, &mut self.pending).await
+        if let Some(p) = self.checkpoint.take()
+            && let Err(e) = settle(p.result().await, &mut self.pending)
         {
             warn!(parent: &self.span, error = %e, "a checkpoint failed; its frames go with the final save");
         }
@@ -177,19 +182,23 @@ impl Live {
 
 /// Saves in a task of its own, so that dropping the caller cannot cut the
 /// save short.
-async fn finish_detached(live: Live, status: SessionStatus) -> Result<SessionRecord, StorageError> {
+async fn finish_detached(
+    live: Box<Live>,
+    status: SessionStatus,
+) -> Result<SessionRecord, StorageError> {
     match tokio::spawn(live.finish(status)).await {
         Ok(r) => r,
-        Err(join) => Err(StorageError::Corrupt {
-            what: "session save",
-            id: String::new(),
+        Err(join) => Err(StorageError::NotSaved {
+            what: "the session".into(),
             reason: join.to_string(),
         }),
     }
 }
 
 /// Holds the live session; dropping it unsaved saves it as interrupted.
-struct Slot(Option<Live>);
+/// Boxed: the stream's state moves with every message, and a session is
+/// well over a kilobyte.
+struct Slot(Option<Box<Live>>);
 
 impl Drop for Slot {
     fn drop(&mut self) {
@@ -226,7 +235,7 @@ pub fn stream(
 ) -> impl tokio_stream::Stream<Item = Result<pb::JointAnglesResponse, Status>> + Send + 'static {
     let mut stop = stop;
     let state = State {
-        slot: Slot(Some(live)),
+        slot: Slot(Some(Box::new(live))),
         inbound,
         stopped: Box::pin(async move {
             // An error means the sender is gone: the server stopped.
@@ -308,23 +317,13 @@ pub fn stream(
     })
 }
 
-/// Waits for a checkpoint; if it failed, its frames go back to `pending`.
-async fn finish_checkpoint(
-    h: Checkpoint,
-    pending: &mut Vec<StoredFrame>,
-) -> Result<(), StorageError> {
-    match h.await {
-        Ok(Ok(())) => Ok(()),
-        Ok(Err((e, mut frames))) => {
-            frames.append(pending);
-            *pending = frames;
-            Err(e)
-        }
-        Err(join) => {
-            warn!(error = %join, "checkpoint task failed");
-            Ok(())
-        }
-    }
+/// A checkpoint's result; if it failed, its frames go back to `pending`.
+fn settle(result: CheckpointResult, pending: &mut Vec<StoredFrame>) -> Result<(), StorageError> {
+    result.map_err(|(e, mut frames)| {
+        frames.append(pending);
+        *pending = frames;
+        e
+    })
 }
 
 /// A number in [0, 1) that differs from session to session.

@@ -5,9 +5,11 @@
 //! `migrations/sqlite` or `migrations/postgres`. Every row is keyed by a
 //! tenant (clinic) first; a `Store` works inside one tenant.
 
+mod checkpoints;
 mod frames;
 mod records;
 
+pub use checkpoints::{CheckpointResult, CheckpointWriter, PendingCheckpoint};
 pub use frames::{FRAME_BYTES, StoredFrame};
 
 pub use records::{SessionRecord, SessionStatus, StoredCalibration};
@@ -36,6 +38,8 @@ pub enum StorageError {
         id: String,
         reason: String,
     },
+    #[error("{what} was not saved: {reason}")]
+    NotSaved { what: String, reason: String },
 }
 
 /// `SELECT` of every calibration column, then the rest of the query (the
@@ -411,38 +415,51 @@ impl Store {
         s: &SessionRecord,
         frames: &[StoredFrame],
     ) -> Result<()> {
+        self.save_sessions_with_frames(&[(s, frames)]).await
+    }
+
+    /// Saves several sessions, each with its newly accepted frames, in one
+    /// transaction: all of them or none.
+    pub async fn save_sessions_with_frames(
+        &self,
+        sessions: &[(&SessionRecord, &[StoredFrame])],
+    ) -> Result<()> {
         let mut tx = self.pool.begin().await?;
-        if let Some(first) = frames.first() {
-            let mut data = Vec::with_capacity(frames.len() * FRAME_BYTES);
-            for f in frames {
-                f.encode(&mut data);
+        let mut data = Vec::new();
+        for (s, frames) in sessions {
+            if let Some(first) = frames.first() {
+                data.clear();
+                data.reserve(frames.len() * FRAME_BYTES);
+                for f in *frames {
+                    f.encode(&mut data);
+                }
+                sqlx::query(
+                    "INSERT INTO session_frames (tenant_id, session_id, first_seq, frame_count, data) VALUES ($1, $2, $3, $4, $5)",
+                )
+                .bind(&self.tenant)
+                .bind(&s.session_id)
+                .bind(first.seq as i64)
+                .bind(frames.len() as i64)
+                .bind(data.as_slice())
+                .execute(&mut *tx)
+                .await?;
             }
             sqlx::query(
-                "INSERT INTO session_frames (tenant_id, session_id, first_seq, frame_count, data) VALUES ($1, $2, $3, $4, $5)",
+                "UPDATE sessions SET status = $3, ended_at_us = $4, frames_accepted = $5, \
+                 frames_rejected = $6, frames_duplicate = $7, state = $8 \
+                 WHERE tenant_id = $1 AND session_id = $2",
             )
             .bind(&self.tenant)
             .bind(&s.session_id)
-            .bind(first.seq as i64)
-            .bind(frames.len() as i64)
-            .bind(data)
+            .bind(s.status.as_str())
+            .bind(s.ended_at_us)
+            .bind(s.state.accepted as i64)
+            .bind(s.state.rejected as i64)
+            .bind(s.state.duplicate as i64)
+            .bind(state_json(&s.state))
             .execute(&mut *tx)
             .await?;
         }
-        sqlx::query(
-            "UPDATE sessions SET status = $3, ended_at_us = $4, frames_accepted = $5, \
-             frames_rejected = $6, frames_duplicate = $7, state = $8 \
-             WHERE tenant_id = $1 AND session_id = $2",
-        )
-        .bind(&self.tenant)
-        .bind(&s.session_id)
-        .bind(s.status.as_str())
-        .bind(s.ended_at_us)
-        .bind(s.state.accepted as i64)
-        .bind(s.state.rejected as i64)
-        .bind(s.state.duplicate as i64)
-        .bind(state_json(&s.state))
-        .execute(&mut *tx)
-        .await?;
         tx.commit().await?;
         Ok(())
     }

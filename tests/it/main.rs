@@ -6,5 +6,6 @@ mod formats;
 mod gait;
 mod invariance;
 mod service;
+mod storage;
 mod support;
 mod tools;

@@ -1,0 +1,126 @@
+//! Checkpoints of open sessions, written together.
+//!
+//! A thousand streaming sessions that each checkpoint every few seconds
+//! would be hundreds of small transactions a second, each paying for a
+//! connection, `BEGIN`, `COMMIT` and (on SQLite) the write lock that the
+//! others then wait for. Instead every session hands its checkpoint to one
+//! writer task, which gathers what arrives within a short linger and saves
+//! it in one transaction. Each session learns how its own checkpoint went;
+//! a failed one gives its frames back, so nothing accepted is lost.
+
+use super::{SessionRecord, StorageError, Store, StoredFrame};
+use std::time::Duration;
+use tokio::sync::{mpsc, oneshot};
+use tracing::warn;
+
+/// At most this many checkpoints in one transaction.
+const MAX_PER_TRANSACTION: usize = 256;
+
+/// How a checkpoint ended: saved, or the error and the frames it held.
+pub type CheckpointResult = Result<(), (StorageError, Vec<StoredFrame>)>;
+
+struct Job {
+    record: SessionRecord,
+    frames: Vec<StoredFrame>,
+    done: oneshot::Sender<CheckpointResult>,
+}
+
+/// The way to the writer task; clones share it. The task ends when the
+/// last clone is dropped, after saving what was handed to it.
+#[derive(Clone, Debug)]
+pub struct CheckpointWriter {
+    jobs: mpsc::UnboundedSender<Job>,
+}
+
+/// A checkpoint in flight.
+#[derive(Debug)]
+pub struct PendingCheckpoint(oneshot::Receiver<CheckpointResult>);
+
+impl PendingCheckpoint {
+    /// The result if the checkpoint has ended, without waiting.
+    pub fn try_result(&mut self) -> Option<CheckpointResult> {
+        match self.0.try_recv() {
+            Ok(r) => Some(r),
+            Err(oneshot::error::TryRecvError::Empty) => None,
+            Err(oneshot::error::TryRecvError::Closed) => Some(Err((writer_gone(), Vec::new()))),
+        }
+    }
+
+    /// Waits for the result.
+    pub async fn result(self) -> CheckpointResult {
+        self.0
+            .await
+            .unwrap_or_else(|_| Err((writer_gone(), Vec::new())))
+    }
+}
+
+fn writer_gone() -> StorageError {
+    StorageError::NotSaved {
+        what: "a checkpoint".into(),
+        reason: "the checkpoint writer stopped".into(),
+    }
+}
+
+impl CheckpointWriter {
+    /// Starts the writer task on the current runtime. It gathers the
+    /// checkpoints that arrive within `linger` of the first one.
+    pub fn spawn(store: Store, linger: Duration) -> CheckpointWriter {
+        let (jobs, rx) = mpsc::unbounded_channel();
+        tokio::spawn(write_rounds(store, rx, linger));
+        CheckpointWriter { jobs }
+    }
+
+    /// Hands a session's state and new frames to the writer.
+    pub fn submit(&self, record: SessionRecord, frames: Vec<StoredFrame>) -> PendingCheckpoint {
+        let (done, result) = oneshot::channel();
+        if let Err(mpsc::error::SendError(job)) = self.jobs.send(Job {
+            record,
+            frames,
+            done,
+        }) {
+            let _ = job.done.send(Err((writer_gone(), job.frames)));
+        }
+        PendingCheckpoint(result)
+    }
+}
+
+async fn write_rounds(store: Store, mut rx: mpsc::UnboundedReceiver<Job>, linger: Duration) {
+    let mut round = Vec::new();
+    while let Some(first) = rx.recv().await {
+        round.push(first);
+        let until = tokio::time::Instant::now() + linger;
+        while round.len() < MAX_PER_TRANSACTION {
+            tokio::select! {
+                job = rx.recv() => match job {
+                    Some(job) => round.push(job),
+                    None => break,
+                },
+                _ = tokio::time::sleep_until(until) => break,
+            }
+        }
+        let items: Vec<(&SessionRecord, &[StoredFrame])> = round
+            .iter()
+            .map(|j| (&j.record, j.frames.as_slice()))
+            .collect();
+        let saved = store.save_sessions_with_frames(&items).await;
+        drop(items);
+        match saved {
+            Ok(()) => {
+                for job in round.drain(..) {
+                    let _ = job.done.send(Ok(()));
+                }
+            }
+            Err(e) => {
+                warn!(error = %e, checkpoints = round.len(), "a checkpoint round failed; its frames go back to their sessions");
+                let reason = e.to_string();
+                for job in round.drain(..) {
+                    let e = StorageError::NotSaved {
+                        what: format!("the checkpoint of session {}", job.record.session_id),
+                        reason: reason.clone(),
+                    };
+                    let _ = job.done.send(Err((e, job.frames)));
+                }
+            }
+        }
+    }
+}

@@ -1,0 +1,89 @@
+//! The checkpoint writer against a real database: checkpoints of several
+//! sessions are saved together, and a round that fails saves none of them
+//! and gives every session its frames back.
+
+use crate::app::{Backend, calibrate_on, fixture, spawn_app};
+use crate::both_backends;
+use gaitq::kinematics::FrameAngles;
+use gaitq::storage::{CheckpointWriter, SessionRecord, SessionStatus, Store, StoredFrame};
+use std::time::Duration;
+
+fn frames(seqs: std::ops::RangeInclusive<u64>) -> Vec<StoredFrame> {
+    seqs.map(|seq| {
+        let mut angles = FrameAngles::default();
+        angles.joints[2] = Some([seq as f64, -1.5, 0.25]);
+        StoredFrame::new(seq, seq as i64 * 10_000, angles, &[None; 7])
+    })
+    .collect()
+}
+
+async fn open_session(store: &Store, id: &str, calibration_id: &str) -> SessionRecord {
+    let record = SessionRecord {
+        session_id: id.into(),
+        patient_id: "p-ckpt".into(),
+        calibration_id: calibration_id.into(),
+        label: "checkpoints".into(),
+        status: SessionStatus::Open,
+        started_at_us: 1,
+        ended_at_us: None,
+        state: Default::default(),
+    };
+    store.create_session(&record).await.unwrap();
+    record
+}
+
+/// A session's stored frames and accepted count.
+async fn stored(store: &Store, id: &str) -> (Vec<StoredFrame>, u64) {
+    let accepted = store.get_session(id).await.unwrap().unwrap().state.accepted;
+    (store.load_frames(id).await.unwrap(), accepted)
+}
+
+async fn checkpoints_are_saved_together_or_not_at_all(b: Backend) {
+    let Some(app) = spawn_app(b).await else {
+        return;
+    };
+    let cal = calibrate_on(&app, "p-ckpt", &fixture("synthetic/gait_noisefree.csv")).await;
+    let store = app.store.clone();
+    let mut a = open_session(&store, "s-a", &cal.calibration_id).await;
+    let mut b2 = open_session(&store, "s-b", &cal.calibration_id).await;
+    // A long linger: everything below is handed over well within it.
+    let writer = CheckpointWriter::spawn(store.clone(), Duration::from_millis(300));
+
+    a.state.accepted = 10;
+    b2.state.accepted = 5;
+    let pa = writer.submit(a.clone(), frames(1..=10));
+    let pb = writer.submit(b2.clone(), frames(1..=5));
+    assert!(pa.result().await.is_ok());
+    assert!(pb.result().await.is_ok());
+    assert_eq!(stored(&store, "s-a").await, (frames(1..=10), 10));
+    assert_eq!(stored(&store, "s-b").await, (frames(1..=5), 5));
+
+    // A session the database does not know fails its round: the other
+    // session's checkpoint in the same round is not saved either, and each
+    // gets back exactly the frames it handed over.
+    a.state.accepted = 20;
+    let mut ghost = a.clone();
+    ghost.session_id = "s-ghost".into();
+    let pa = writer.submit(a.clone(), frames(11..=20));
+    let pg = writer.submit(ghost, frames(1..=3));
+    let (ea, back_a) = pa.result().await.unwrap_err();
+    let (_, back_g) = pg.result().await.unwrap_err();
+    assert_eq!(back_a, frames(11..=20));
+    assert_eq!(back_g, frames(1..=3));
+    assert!(
+        ea.to_string()
+            .contains("checkpoint of session s-a was not saved"),
+        "{ea}"
+    );
+    assert_eq!(stored(&store, "s-a").await, (frames(1..=10), 10));
+
+    // The writer goes on after a failed round.
+    let pa = writer.submit(a.clone(), back_a);
+    assert!(pa.result().await.is_ok());
+    assert_eq!(stored(&store, "s-a").await, (frames(1..=20), 20));
+
+    drop(writer);
+    app.finish().await;
+}
+
+both_backends!(checkpoints_are_saved_together_or_not_at_all);
