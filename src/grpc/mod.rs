@@ -12,6 +12,7 @@ pub mod pb {
     pub const FILE_DESCRIPTOR_SET: &[u8] = tonic::include_file_descriptor_set!("gaitq_descriptor");
 }
 
+pub mod codec;
 pub(crate) mod convert;
 mod error;
 mod server;
