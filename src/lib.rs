@@ -12,6 +12,7 @@ pub mod formats;
 pub mod grpc;
 pub mod kinematics;
 pub mod pipeline;
+pub mod priority;
 pub mod report;
 pub mod session;
 pub mod sim;

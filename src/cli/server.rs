@@ -59,11 +59,15 @@ pub fn init_logging(format: LogFormat) {
 
 /// The async runtime: one thread when the process may use one core only
 /// (pinned with taskset, say), where the work-stealing scheduler would
-/// cost without helping; otherwise one worker per core.
+/// cost without helping, and whose blocking pool (session figures) then
+/// runs at background priority; otherwise one worker per core.
 pub fn runtime() -> Result<tokio::runtime::Runtime> {
     let cores = std::thread::available_parallelism().map_or(1, usize::from);
     let mut builder = if cores == 1 {
-        tokio::runtime::Builder::new_current_thread()
+        let mut b = tokio::runtime::Builder::new_current_thread();
+        // On a current-thread runtime only the blocking pool's threads start.
+        b.on_thread_start(crate::priority::lower_current_thread);
+        b
     } else {
         tokio::runtime::Builder::new_multi_thread()
     };

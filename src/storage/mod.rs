@@ -567,10 +567,18 @@ impl Store {
     }
 }
 
+/// How sqlx names the thread each SQLite connection runs on ("sqlx-sqlite-worker-N",
+/// truncated by Linux to 15 bytes).
+pub const SQLITE_WORKER_THREAD: &str = "sqlx-sqlite-wor";
+
+/// Set up each new SQLite connection: foreign keys on, and its worker
+/// thread (with any other) at background priority, so that writes never
+/// hold up the thread that answers streams (see [`crate::priority`]).
 async fn sqlite_pragmas(conn: &mut sqlx::AnyConnection) -> Result<(), sqlx::Error> {
     sqlx::query("PRAGMA foreign_keys = ON")
         .execute(&mut *conn)
         .await?;
+    crate::priority::lower_threads_named(SQLITE_WORKER_THREAD);
     Ok(())
 }
 

@@ -203,16 +203,19 @@ fn serve_keeps_its_data_in_gaitq_db_and_stops_cleanly_on_sigterm() {
     let dir = tmp("serve-cwd");
     std::fs::create_dir_all(&dir).unwrap();
     let _ = std::fs::remove_file(dir.join("gaitq.db"));
-    let mut child = Command::new(env!("CARGO_BIN_EXE_gaitq"))
-        .arg("serve")
-        .current_dir(&dir)
-        .env("GAITQ_LISTEN", "127.0.0.1:0")
-        .env_remove("GAITQ_DATABASE_URL")
-        .env("RUST_LOG", "info")
-        .stderr(std::process::Stdio::piped())
-        .spawn()
-        .unwrap();
-    let mut lines = BufReader::new(child.stderr.take().unwrap()).lines();
+    let mut child = KillOnDrop(
+        Command::new(env!("CARGO_BIN_EXE_gaitq"))
+            .arg("serve")
+            .current_dir(&dir)
+            .env("GAITQ_LISTEN", "127.0.0.1:0")
+            .env_remove("GAITQ_DATABASE_URL")
+            .env("RUST_LOG", "info")
+            .stdout(std::process::Stdio::null())
+            .stderr(std::process::Stdio::piped())
+            .spawn()
+            .unwrap(),
+    );
+    let mut lines = BufReader::new(child.0.stderr.take().unwrap()).lines();
     let serving = lines
         .by_ref()
         .map_while(Result::ok)
@@ -222,15 +225,32 @@ fn serve_keeps_its_data_in_gaitq_db_and_stops_cleanly_on_sigterm() {
         dir.join("gaitq.db").exists(),
         "./gaitq.db is the default database"
     );
+    // SQLite's worker threads run at background priority (gaitq::priority).
+    #[cfg(target_os = "linux")]
+    {
+        let workers = thread_nices(child.0.id(), gaitq::storage::SQLITE_WORKER_THREAD);
+        assert!(!workers.is_empty(), "no SQLite worker threads");
+        assert!(workers.iter().all(|&n| n == 19), "{workers:?}");
+    }
     let killed = Command::new("kill")
-        .args(["-TERM", &child.id().to_string()])
+        .args(["-TERM", &child.0.id().to_string()])
         .status()
         .unwrap();
     assert!(killed.success());
     let rest: Vec<String> = lines.map_while(Result::ok).collect();
-    let status = child.wait().unwrap();
+    let status = child.0.wait().unwrap();
     assert!(status.success(), "exit {status:?}: {rest:?}");
     assert!(rest.iter().any(|l| l.contains("gaitq stopped")), "{rest:?}");
+}
+
+/// A child process that a failed assertion does not leave running.
+struct KillOnDrop(std::process::Child);
+
+impl Drop for KillOnDrop {
+    fn drop(&mut self) {
+        let _ = self.0.kill();
+        let _ = self.0.wait();
+    }
 }
 
 #[test]
@@ -336,4 +356,23 @@ fn angles_exports_mot_and_a_json_summary_of_the_real_trial() {
     assert!((60.0..130.0).contains(&cadence), "{cadence}");
     assert!(v["gait"]["left"]["strides"].as_u64().unwrap() >= 8);
     assert!(v["repetitions"].is_null());
+}
+
+/// The nice values of a process's threads whose names start with `prefix`.
+#[cfg(target_os = "linux")]
+fn thread_nices(pid: u32, prefix: &str) -> Vec<i32> {
+    let mut out = Vec::new();
+    for task in std::fs::read_dir(format!("/proc/{pid}/task"))
+        .unwrap()
+        .flatten()
+    {
+        let name = std::fs::read_to_string(task.path().join("comm")).unwrap_or_default();
+        let stat = std::fs::read_to_string(task.path().join("stat")).unwrap_or_default();
+        if name.starts_with(prefix) {
+            // Field 19 of stat; the fields after the name start at 3.
+            let after = &stat[stat.rfind(')').unwrap() + 2..];
+            out.push(after.split_whitespace().nth(16).unwrap().parse().unwrap());
+        }
+    }
+    out
 }

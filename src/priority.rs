@@ -1,0 +1,127 @@
+//! Background threads yield the core to the thread that answers streams.
+//!
+//! On one core (the server pinned with `taskset`, or a one-CPU container),
+//! SQLite's worker threads (sqlx runs each connection on a thread of its
+//! own) and the blocking pool (session figures) share the core with the
+//! async thread. At equal priority the scheduler lets a checkpoint's write
+//! run on for milliseconds while angle batches wait: at 1,000 streams that
+//! doubled the 99th-percentile latency. At nice 19 the async thread preempts
+//! them as soon as it wakes, and they still progress on whatever the core
+//! has left. Linux only; elsewhere these do nothing.
+
+/// The least favourable nice value; unprivileged threads may take it.
+const BACKGROUND_NICE: i32 = 19;
+
+/// Lowers the calling thread to background priority.
+pub fn lower_current_thread() {
+    #[cfg(target_os = "linux")]
+    {
+        // SAFETY: gettid has no preconditions.
+        let tid = unsafe { libc::gettid() };
+        lower(tid);
+    }
+}
+
+/// Lowers every thread of this process whose name starts with `prefix`
+/// (Linux truncates names to 15 bytes); returns how many there are.
+pub fn lower_threads_named(prefix: &str) -> usize {
+    #[cfg(target_os = "linux")]
+    {
+        let Ok(tasks) = std::fs::read_dir("/proc/self/task") else {
+            return 0;
+        };
+        let mut n = 0;
+        for task in tasks.flatten() {
+            let name = std::fs::read_to_string(task.path().join("comm")).unwrap_or_default();
+            if let Some(tid) = task.file_name().to_str().and_then(|t| t.parse().ok())
+                && name.starts_with(prefix)
+            {
+                lower(tid);
+                n += 1;
+            }
+        }
+        n
+    }
+    #[cfg(not(target_os = "linux"))]
+    {
+        let _ = prefix;
+        0
+    }
+}
+
+#[cfg(target_os = "linux")]
+fn lower(tid: libc::pid_t) {
+    // On Linux, PRIO_PROCESS with a thread id sets that thread alone.
+    // SAFETY: setpriority only reads its arguments; a thread that has just
+    // exited makes it fail with ESRCH, which is harmless.
+    let rc = unsafe { libc::setpriority(libc::PRIO_PROCESS, tid as libc::id_t, BACKGROUND_NICE) };
+    if rc != 0 {
+        tracing::debug!(tid, error = %std::io::Error::last_os_error(), "could not lower a background thread");
+    }
+}
+
+/// A thread's nice value, from `/proc` (for tests and diagnostics).
+#[cfg(target_os = "linux")]
+pub fn nice_of(tid: u32) -> Option<i32> {
+    let stat = std::fs::read_to_string(format!("/proc/self/task/{tid}/stat")).ok()?;
+    // Field 19 of stat; fields after the parenthesised name start at 3.
+    stat[stat.rfind(')')? + 2..]
+        .split_whitespace()
+        .nth(16)?
+        .parse()
+        .ok()
+}
+
+#[cfg(all(test, target_os = "linux"))]
+mod tests {
+    use super::*;
+    use std::sync::mpsc;
+
+    fn named_thread(name: &str) -> (u32, mpsc::Sender<()>, std::thread::JoinHandle<()>) {
+        let (tid_tx, tid_rx) = mpsc::channel();
+        let (stop_tx, stop_rx) = mpsc::channel::<()>();
+        let h = std::thread::Builder::new()
+            .name(name.into())
+            .spawn(move || {
+                // SAFETY: gettid has no preconditions.
+                tid_tx.send(unsafe { libc::gettid() } as u32).unwrap();
+                let _ = stop_rx.recv();
+            })
+            .unwrap();
+        (tid_rx.recv().unwrap(), stop_tx, h)
+    }
+
+    #[test]
+    fn threads_with_the_prefix_are_lowered_and_no_others() {
+        // New threads start at their creator's nice value.
+        // SAFETY: gettid has no preconditions.
+        let base = nice_of(unsafe { libc::gettid() } as u32);
+        let (mine, stop_mine, h1) = named_thread("gaitq-prio-test-a");
+        let (other, stop_other, h2) = named_thread("unrelated-prio-b");
+        assert_eq!(nice_of(mine), base);
+        assert_eq!(lower_threads_named("gaitq-prio-test"), 1);
+        assert_eq!(nice_of(mine), Some(BACKGROUND_NICE));
+        assert_eq!(nice_of(other), base);
+        for (stop, h) in [(stop_mine, h1), (stop_other, h2)] {
+            stop.send(()).unwrap();
+            h.join().unwrap();
+        }
+    }
+
+    #[test]
+    fn the_calling_thread_is_lowered_alone() {
+        // SAFETY: gettid has no preconditions.
+        let me = unsafe { libc::gettid() } as u32;
+        let base = nice_of(me);
+        let (tid, lowered) = std::thread::spawn(|| {
+            lower_current_thread();
+            // SAFETY: gettid has no preconditions.
+            let tid = unsafe { libc::gettid() } as u32;
+            (tid, nice_of(tid))
+        })
+        .join()
+        .unwrap();
+        assert_eq!(lowered, Some(BACKGROUND_NICE), "thread {tid}");
+        assert_eq!(nice_of(me), base);
+    }
+}
