@@ -136,9 +136,10 @@ impl Live {
         self.last_checkpoint = Instant::now();
         self.next_checkpoint = self.checkpoint_every;
         // The next checkpoint will hold about as many frames as this one.
+        let urgent = self.pending.len() >= CHUNK_FRAMES;
         let next = Vec::with_capacity(self.pending.len());
         let frames = std::mem::replace(&mut self.pending, next);
-        self.checkpoint = Some(self.checkpoints.submit(self.record.clone(), frames));
+        self.checkpoint = Some(self.checkpoints.submit(self.record.clone(), frames, urgent));
         Ok(())
     }
 

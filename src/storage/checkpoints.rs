@@ -22,6 +22,9 @@ pub type CheckpointResult = Result<(), (StorageError, Vec<StoredFrame>)>;
 struct Job {
     record: SessionRecord,
     frames: Vec<StoredFrame>,
+    /// A stream is waiting on it (a flood has filled its buffer): the round
+    /// starts without lingering.
+    urgent: bool,
     done: oneshot::Sender<CheckpointResult>,
 }
 
@@ -70,12 +73,20 @@ impl CheckpointWriter {
         CheckpointWriter { jobs }
     }
 
-    /// Hands a session's state and new frames to the writer.
-    pub fn submit(&self, record: SessionRecord, frames: Vec<StoredFrame>) -> PendingCheckpoint {
+    /// Hands a session's state and new frames to the writer. An `urgent`
+    /// checkpoint (one whose stream will soon wait for it) ends the linger
+    /// of its round.
+    pub fn submit(
+        &self,
+        record: SessionRecord,
+        frames: Vec<StoredFrame>,
+        urgent: bool,
+    ) -> PendingCheckpoint {
         let (done, result) = oneshot::channel();
         if let Err(mpsc::error::SendError(job)) = self.jobs.send(Job {
             record,
             frames,
+            urgent,
             done,
         }) {
             let _ = job.done.send(Err((writer_gone(), job.frames)));
@@ -87,16 +98,26 @@ impl CheckpointWriter {
 async fn write_rounds(store: Store, mut rx: mpsc::UnboundedReceiver<Job>, linger: Duration) {
     let mut round = Vec::new();
     while let Some(first) = rx.recv().await {
+        let mut urgent = first.urgent;
         round.push(first);
         let until = tokio::time::Instant::now() + linger;
-        while round.len() < MAX_PER_TRANSACTION {
+        while round.len() < MAX_PER_TRANSACTION && !urgent {
             tokio::select! {
                 job = rx.recv() => match job {
-                    Some(job) => round.push(job),
+                    Some(job) => {
+                        urgent = job.urgent;
+                        round.push(job);
+                    }
                     None => break,
                 },
                 _ = tokio::time::sleep_until(until) => break,
             }
+        }
+        // Whatever else is queued already goes along.
+        while round.len() < MAX_PER_TRANSACTION
+            && let Ok(job) = rx.try_recv()
+        {
+            round.push(job);
         }
         let items: Vec<(&SessionRecord, &[StoredFrame])> = round
             .iter()
