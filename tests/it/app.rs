@@ -122,15 +122,37 @@ impl TestApp {
         self.shut_down().await;
         self.store.close().await;
         if let Some((base, name)) = self.postgres.take() {
-            let admin = sqlx::AnyPool::connect(&base).await.unwrap();
-            let _ = sqlx::query(sqlx::AssertSqlSafe(format!(
-                "DROP DATABASE IF EXISTS {name} WITH (FORCE)"
-            )))
-            .execute(&admin)
-            .await;
-            admin.close().await;
+            drop_database(&base, &name).await;
         }
     }
+}
+
+/// A test that fails before `finish` still drops its PostgreSQL database
+/// (on a thread of its own: this may run while the test's runtime unwinds).
+impl Drop for TestApp {
+    fn drop(&mut self) {
+        if let Some((base, name)) = self.postgres.take() {
+            let _ = std::thread::spawn(move || {
+                tokio::runtime::Builder::new_current_thread()
+                    .enable_all()
+                    .build()
+                    .map(|rt| rt.block_on(drop_database(&base, &name)))
+            })
+            .join();
+        }
+    }
+}
+
+async fn drop_database(base: &str, name: &str) {
+    let Ok(admin) = sqlx::AnyPool::connect(base).await else {
+        return;
+    };
+    let _ = sqlx::query(sqlx::AssertSqlSafe(format!(
+        "DROP DATABASE IF EXISTS {name} WITH (FORCE)"
+    )))
+    .execute(&admin)
+    .await;
+    admin.close().await;
 }
 
 /// Runs an async test body on both backends.
