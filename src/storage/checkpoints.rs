@@ -5,12 +5,13 @@
 //! connection, `BEGIN`, `COMMIT` and (on SQLite) the write lock that the
 //! others then wait for. Instead every session hands its checkpoint to one
 //! writer task, which gathers what arrives within a short linger and saves
-//! it in one transaction. Each session learns how its own checkpoint went;
+//! it in one transaction (on PostgreSQL, up to four such rounds at once). Each session learns how its own checkpoint went;
 //! a failed one gives its frames back, so nothing accepted is lost.
 
-use super::{SessionRecord, StorageError, Store, StoredFrame};
+use super::{Backend, SessionRecord, StorageError, Store, StoredFrame};
+use std::sync::Arc;
 use std::time::Duration;
-use tokio::sync::{mpsc, oneshot};
+use tokio::sync::{Semaphore, mpsc, oneshot};
 use tracing::warn;
 
 /// At most this many checkpoints in one transaction.
@@ -96,10 +97,16 @@ impl CheckpointWriter {
 }
 
 async fn write_rounds(store: Store, mut rx: mpsc::UnboundedReceiver<Job>, linger: Duration) {
-    let mut round = Vec::new();
+    // SQLite has one writer at a time anyway; PostgreSQL writes rounds side
+    // by side, so that a remote database's round trips do not add up.
+    let parallel = match store.backend() {
+        Backend::Sqlite => 1,
+        Backend::Postgres => 4,
+    };
+    let slots = Arc::new(Semaphore::new(parallel));
     while let Some(first) = rx.recv().await {
-        let mut urgent = first.urgent;
-        round.push(first);
+        let mut round = vec![first];
+        let mut urgent = round[0].urgent;
         let until = tokio::time::Instant::now() + linger;
         while round.len() < MAX_PER_TRANSACTION && !urgent {
             tokio::select! {
@@ -113,34 +120,48 @@ async fn write_rounds(store: Store, mut rx: mpsc::UnboundedReceiver<Job>, linger
                 _ = tokio::time::sleep_until(until) => break,
             }
         }
-        // Whatever else is queued already goes along.
+        let Ok(slot) = slots.clone().acquire_owned().await else {
+            return;
+        };
+        // Whatever else is queued by now goes along.
         while round.len() < MAX_PER_TRANSACTION
             && let Ok(job) = rx.try_recv()
         {
             round.push(job);
         }
-        let items: Vec<(&SessionRecord, &[StoredFrame])> = round
-            .iter()
-            .map(|j| (&j.record, j.frames.as_slice()))
-            .collect();
-        let saved = store.save_sessions_with_frames(&items).await;
-        drop(items);
-        match saved {
-            Ok(()) => {
-                for job in round.drain(..) {
-                    let _ = job.done.send(Ok(()));
-                }
+        let store = store.clone();
+        tokio::spawn(async move {
+            write_round(&store, round).await;
+            drop(slot);
+        });
+    }
+    // Let the rounds in flight finish before the writer is gone.
+    let _ = slots.acquire_many(parallel as u32).await;
+}
+
+/// Saves one round and tells each checkpoint how it went.
+async fn write_round(store: &Store, round: Vec<Job>) {
+    let items: Vec<(&SessionRecord, &[StoredFrame])> = round
+        .iter()
+        .map(|j| (&j.record, j.frames.as_slice()))
+        .collect();
+    let saved = store.save_sessions_with_frames(&items).await;
+    drop(items);
+    match saved {
+        Ok(()) => {
+            for job in round {
+                let _ = job.done.send(Ok(()));
             }
-            Err(e) => {
-                warn!(error = %e, checkpoints = round.len(), "a checkpoint round failed; its frames go back to their sessions");
-                let reason = e.to_string();
-                for job in round.drain(..) {
-                    let e = StorageError::NotSaved {
-                        what: format!("the checkpoint of session {}", job.record.session_id),
-                        reason: reason.clone(),
-                    };
-                    let _ = job.done.send(Err((e, job.frames)));
-                }
+        }
+        Err(e) => {
+            warn!(error = %e, checkpoints = round.len(), "a checkpoint round failed; its frames go back to their sessions");
+            let reason = e.to_string();
+            for job in round {
+                let e = StorageError::NotSaved {
+                    what: format!("the checkpoint of session {}", job.record.session_id),
+                    reason: reason.clone(),
+                };
+                let _ = job.done.send(Err((e, job.frames)));
             }
         }
     }
