@@ -15,9 +15,8 @@ use std::collections::VecDeque;
 use std::sync::Arc;
 use std::sync::atomic::{AtomicU64, Ordering};
 use std::time::{Duration, Instant};
-use tokio::sync::{Mutex, mpsc};
+use tokio::sync::Mutex;
 use tokio_stream::StreamExt;
-use tokio_stream::wrappers::ReceiverStream;
 use tonic::transport::Channel;
 
 #[derive(Debug, Args)]
@@ -65,6 +64,9 @@ struct Sample {
 
 #[derive(Default)]
 struct Totals {
+    /// How long each session took to open (µs): from the call to the
+    /// server's response headers, which it sends once the session exists.
+    opens: std::sync::Mutex<Vec<u32>>,
     frames: AtomicU64,
     errors: AtomicU64,
     rejected: AtomicU64,
@@ -252,6 +254,15 @@ async fn run(args: LoadArgs) -> Result<()> {
         pct(1.0),
         lat.len()
     );
+    let mut opens = std::mem::take(&mut *totals.opens.lock().unwrap());
+    opens.sort_unstable();
+    println!(
+        "  session open (ms)    p50 {:.3}   p99 {:.3}   max {:.3}   ({} sessions; each stream's frames start once it is open)",
+        percentile_ms(&opens, 0.50),
+        percentile_ms(&opens, 0.99),
+        percentile_ms(&opens, 1.0),
+        opens.len()
+    );
     println!(
         "  errors               {}   rejected frames {}",
         totals.errors.load(Ordering::Relaxed),
@@ -273,6 +284,21 @@ async fn run(args: LoadArgs) -> Result<()> {
     Ok(())
 }
 
+/// The state of one stream's requests.
+struct Sender {
+    start: Option<pb::JointAnglesRequest>,
+    /// Resolves when the server has opened the session.
+    opened: Option<tokio::sync::oneshot::Receiver<()>>,
+    /// Slept once before the first batch, to spread the streams' ticks.
+    phase: Option<Duration>,
+    period: Option<Duration>,
+    ticker: Option<tokio::time::Interval>,
+    seq: u64,
+    motion: Arc<Vec<pb::ImuFrame>>,
+    /// When each message went out, oldest first.
+    sent: Arc<std::sync::Mutex<VecDeque<Instant>>>,
+}
+
 #[allow(clippy::too_many_arguments)]
 async fn one_stream(
     mut client: GaitServiceClient<Channel>,
@@ -286,7 +312,6 @@ async fn one_stream(
     latencies: Arc<Mutex<Vec<Sample>>>,
     phase: Duration,
 ) {
-    let (tx, rx) = mpsc::channel::<pb::JointAnglesRequest>(4);
     let start = pb::JointAnglesRequest {
         msg: Some(pb::joint_angles_request::Msg::Start(pb::SessionStart {
             patient_id: patient,
@@ -294,60 +319,83 @@ async fn one_stream(
             ..Default::default()
         })),
     };
-    if tx.send(start).await.is_err() {
-        totals.errors.fetch_add(1, Ordering::Relaxed);
-        return;
-    }
-    let mut responses = match client.compute_joint_angles(ReceiverStream::new(rx)).await {
-        Ok(r) => r.into_inner(),
+    // The request stream makes each message when the transport asks for the
+    // next one (no task or channel in between), so a message's send time
+    // is when it goes to the connection.
+    let sent: Arc<std::sync::Mutex<VecDeque<Instant>>> = Arc::default();
+    let (opened, on_open) = tokio::sync::oneshot::channel::<()>();
+    let sender = Sender {
+        start: Some(start),
+        opened: Some(on_open),
+        phase: Some(phase),
+        period: (rate > 0.0).then(|| Duration::from_secs_f64(batch as f64 / rate)),
+        ticker: None,
+        seq: 0,
+        motion,
+        sent: sent.clone(),
+    };
+    let requests = futures_util::stream::unfold(sender, move |mut s| async move {
+        if let Some(start) = s.start.take() {
+            return Some((start, s));
+        }
+        // Frames follow once the session is open (or never, if it fails).
+        if let Some(on_open) = s.opened.take()
+            && on_open.await.is_err()
+        {
+            return None;
+        }
+        if let Some(phase) = s.phase.take() {
+            tokio::time::sleep(phase).await;
+            s.ticker = s.period.map(|p| {
+                let mut i = tokio::time::interval(p);
+                i.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Burst);
+                i
+            });
+        }
+        // Past the deadline or the frame limit the stream ends: a half-close.
+        if Instant::now() >= deadline || (max_frames != 0 && s.seq >= max_frames) {
+            return None;
+        }
+        if let Some(t) = s.ticker.as_mut() {
+            t.tick().await;
+        }
+        let n = if max_frames == 0 {
+            batch
+        } else {
+            batch.min((max_frames - s.seq) as usize)
+        };
+        let frames: Vec<pb::ImuFrame> = (0..n)
+            .map(|k| {
+                let q = s.seq + k as u64;
+                let mut f = s.motion[(q as usize) % s.motion.len()];
+                f.seq = q + 1;
+                f.timestamp_us = (q as i64) * 16_667;
+                f
+            })
+            .collect();
+        s.seq += n as u64;
+        s.sent.lock().unwrap().push_back(Instant::now());
+        let msg = pb::JointAnglesRequest {
+            msg: Some(pb::joint_angles_request::Msg::Frames(pb::FrameBatch {
+                frames,
+            })),
+        };
+        Some((msg, s))
+    });
+    let t_open = Instant::now();
+    let mut responses = match client.compute_joint_angles(requests).await {
+        Ok(r) => {
+            let us = t_open.elapsed().as_micros().min(u128::from(u32::MAX)) as u32;
+            totals.opens.lock().unwrap().push(us);
+            let _ = opened.send(());
+            r.into_inner()
+        }
         Err(e) => {
             eprintln!("open: {e}");
             totals.errors.fetch_add(1, Ordering::Relaxed);
             return;
         }
     };
-    let sent: Arc<std::sync::Mutex<VecDeque<Instant>>> = Arc::default();
-    let sent_tx = sent.clone();
-    let sender = tokio::spawn(async move {
-        tokio::time::sleep(phase).await;
-        let period = (rate > 0.0).then(|| Duration::from_secs_f64(batch as f64 / rate));
-        let mut ticker = period.map(|p| {
-            let mut i = tokio::time::interval(p);
-            i.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Burst);
-            i
-        });
-        let mut seq = 0u64;
-        while Instant::now() < deadline && (max_frames == 0 || seq < max_frames) {
-            if let Some(t) = ticker.as_mut() {
-                t.tick().await;
-            }
-            let n = if max_frames == 0 {
-                batch
-            } else {
-                batch.min((max_frames - seq) as usize)
-            };
-            let frames: Vec<pb::ImuFrame> = (0..n)
-                .map(|k| {
-                    let s = seq + k as u64;
-                    let mut f = motion[(s as usize) % motion.len()];
-                    f.seq = s + 1;
-                    f.timestamp_us = (s as i64) * 16_667;
-                    f
-                })
-                .collect();
-            seq += n as u64;
-            sent_tx.lock().unwrap().push_back(Instant::now());
-            let msg = pb::JointAnglesRequest {
-                msg: Some(pb::joint_angles_request::Msg::Frames(pb::FrameBatch {
-                    frames,
-                })),
-            };
-            if tx.send(msg).await.is_err() {
-                break;
-            }
-        }
-        // Dropping tx half-closes the stream.
-    });
     let mut mine = Vec::new();
     let mut ok = false;
     let mut last_batch: Option<Instant> = None;
@@ -392,7 +440,6 @@ async fn one_stream(
             }
         }
     }
-    let _ = sender.await;
     if !ok {
         totals.errors.fetch_add(1, Ordering::Relaxed);
     }

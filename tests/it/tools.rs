@@ -287,6 +287,7 @@ async fn the_load_generator_runs_bounded_and_reports() {
     assert!((300..=315).contains(&frames), "{out}");
     assert!(out.contains("errors               0"), "{out}");
     assert!(out.contains("p99"), "{out}");
+    assert!(out.contains("(3 sessions;"), "{out}");
     // The timeline holds every answered message, by second of send time.
     let csv = std::fs::read_to_string(&timeline).unwrap();
     let mut lines = csv.lines();
