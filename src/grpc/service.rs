@@ -19,8 +19,9 @@ use crate::session::{Admission, FrameGate, RawFrame, SessionState};
 use crate::storage::{
     CheckpointWriter, Cursor, SessionRecord, SessionStatus, Store, StoredCalibration,
 };
+use std::sync::Arc;
 use std::time::Duration;
-use tokio::sync::mpsc;
+use tokio::sync::{Semaphore, mpsc};
 use tokio_stream::wrappers::ReceiverStream;
 use tonic::{Request, Response, Status, Streaming};
 use tracing::{Instrument, info};
@@ -28,6 +29,8 @@ use tracing::{Instrument, info};
 pub struct GaitServiceImpl {
     store: Store,
     checkpoints: CheckpointWriter,
+    /// One turn per core for the gait figures of ending sessions.
+    figures: Arc<Semaphore>,
     config: ServerConfig,
     lifecycle: Lifecycle,
 }
@@ -38,8 +41,10 @@ impl GaitServiceImpl {
         // Sessions spread their checkpoints over the interval, so a round
         // gathers about a twentieth of the open sessions.
         let linger = (config.checkpoint_interval / 20).min(Duration::from_millis(250));
+        let cores = std::thread::available_parallelism().map_or(1, usize::from);
         GaitServiceImpl {
             checkpoints: CheckpointWriter::spawn(store.clone(), linger),
+            figures: Arc::new(Semaphore::new(cores)),
             store,
             config,
             lifecycle,
@@ -543,6 +548,7 @@ impl GaitService for GaitServiceImpl {
         let live = super::session_stream::Live::new(
             self.store.clone(),
             self.checkpoints.clone(),
+            self.figures.clone(),
             record,
             solver,
             self.config.checkpoint_interval,

@@ -22,8 +22,9 @@ use crate::storage::{
     CheckpointResult, CheckpointWriter, PendingCheckpoint, SessionRecord, SessionStatus,
     StorageError, Store, StoredFrame,
 };
+use std::sync::Arc;
 use std::time::{Duration, Instant};
-use tokio::sync::watch;
+use tokio::sync::{Semaphore, watch};
 use tonic::{Status, Streaming};
 use tracing::{Span, info, warn};
 
@@ -38,6 +39,8 @@ const MAX_ANALYSIS_FRAMES: usize = 360_000;
 pub struct Live {
     pub store: Store,
     pub checkpoints: CheckpointWriter,
+    /// Turns for computing the gait figures of ending sessions.
+    pub figures: Arc<Semaphore>,
     pub record: SessionRecord,
     pub solver: Solver,
     pub checkpoint_every: Duration,
@@ -56,6 +59,7 @@ impl Live {
     pub fn new(
         store: Store,
         checkpoints: CheckpointWriter,
+        figures: Arc<Semaphore>,
         record: SessionRecord,
         solver: Solver,
         checkpoint_every: Duration,
@@ -69,6 +73,7 @@ impl Live {
         Live {
             store,
             checkpoints,
+            figures,
             record,
             solver,
             checkpoint_every,
@@ -154,27 +159,38 @@ impl Live {
         }
         self.record.status = status;
         self.record.ended_at_us = Some(now_us());
-        let keep = MAX_ANALYSIS_FRAMES.saturating_sub(self.pending.len());
-        match self
-            .store
-            .load_frames_tail(&self.record.session_id, keep)
-            .await
-        {
-            Ok(mut frames) => {
-                frames.extend_from_slice(&self.pending);
-                let excess = frames.len().saturating_sub(MAX_ANALYSIS_FRAMES);
-                frames.drain(..excess);
-                // CPU work over the whole session: off the async threads.
-                let figures = tokio::task::spawn_blocking(move || session_figures(&frames)).await;
-                self.record.state.figures = figures.unwrap_or(None);
-            }
-            Err(e) => {
-                warn!(parent: &self.span, error = %e, "stored frames unreadable; the summary has no gait figures")
-            }
-        }
+        // Everything accepted is saved first: a process killed while the
+        // figures are computed loses the figures, never frames or counts.
         self.store
             .save_session_with_frames(&self.record, &self.pending)
             .await?;
+        // Gait figures: CPU over the whole session, off the async threads,
+        // and a few sessions at a time (each may hold an hour of frames
+        // while it is analysed; a thousand ending at once must not).
+        let figures = {
+            let _turn = self.figures.acquire().await;
+            match self
+                .store
+                .load_frames_tail(&self.record.session_id, MAX_ANALYSIS_FRAMES)
+                .await
+            {
+                Ok(mut frames) => {
+                    let excess = frames.len().saturating_sub(MAX_ANALYSIS_FRAMES);
+                    frames.drain(..excess);
+                    tokio::task::spawn_blocking(move || session_figures(&frames))
+                        .await
+                        .unwrap_or(None)
+                }
+                Err(e) => {
+                    warn!(parent: &self.span, error = %e, "stored frames unreadable; the summary has no gait figures");
+                    None
+                }
+            }
+        };
+        if figures.is_some() {
+            self.record.state.figures = figures;
+            self.store.save_session(&self.record).await?;
+        }
         let s = &self.record.state;
         info!(parent: &self.span, status = status.as_str(), accepted = s.accepted, rejected = s.rejected, duplicate = s.duplicate, "session saved");
         Ok(self.record)
