@@ -27,26 +27,33 @@ pub fn lower_current_thread() {
 pub fn lower_threads_named(prefix: &str) -> usize {
     #[cfg(target_os = "linux")]
     {
-        let Ok(tasks) = std::fs::read_dir("/proc/self/task") else {
-            return 0;
-        };
-        let mut n = 0;
-        for task in tasks.flatten() {
-            let name = std::fs::read_to_string(task.path().join("comm")).unwrap_or_default();
-            if let Some(tid) = task.file_name().to_str().and_then(|t| t.parse().ok())
-                && name.starts_with(prefix)
-            {
-                lower(tid);
-                n += 1;
-            }
+        let tids = threads_named(std::process::id(), prefix);
+        for &tid in &tids {
+            lower(tid as libc::pid_t);
         }
-        n
+        tids.len()
     }
     #[cfg(not(target_os = "linux"))]
     {
         let _ = prefix;
         0
     }
+}
+
+/// The ids of process `pid`'s threads whose names start with `prefix`.
+#[cfg(target_os = "linux")]
+pub fn threads_named(pid: u32, prefix: &str) -> Vec<u32> {
+    let Ok(tasks) = std::fs::read_dir(format!("/proc/{pid}/task")) else {
+        return Vec::new();
+    };
+    tasks
+        .flatten()
+        .filter(|task| {
+            std::fs::read_to_string(task.path().join("comm"))
+                .is_ok_and(|name| name.starts_with(prefix))
+        })
+        .filter_map(|task| task.file_name().to_str()?.parse().ok())
+        .collect()
 }
 
 #[cfg(target_os = "linux")]
@@ -60,10 +67,11 @@ fn lower(tid: libc::pid_t) {
     }
 }
 
-/// A thread's nice value, from `/proc` (for tests and diagnostics).
+/// The nice value of thread `tid` of process `pid`, from `/proc` (for
+/// tests and diagnostics).
 #[cfg(target_os = "linux")]
-pub fn nice_of(tid: u32) -> Option<i32> {
-    let stat = std::fs::read_to_string(format!("/proc/self/task/{tid}/stat")).ok()?;
+pub fn nice_of(pid: u32, tid: u32) -> Option<i32> {
+    let stat = std::fs::read_to_string(format!("/proc/{pid}/task/{tid}/stat")).ok()?;
     // Field 19 of stat; fields after the parenthesised name start at 3.
     stat[stat.rfind(')')? + 2..]
         .split_whitespace()
@@ -95,13 +103,13 @@ mod tests {
     fn threads_with_the_prefix_are_lowered_and_no_others() {
         // New threads start at their creator's nice value.
         // SAFETY: gettid has no preconditions.
-        let base = nice_of(unsafe { libc::gettid() } as u32);
+        let base = nice_of(std::process::id(), unsafe { libc::gettid() } as u32);
         let (mine, stop_mine, h1) = named_thread("gaitq-prio-test-a");
         let (other, stop_other, h2) = named_thread("unrelated-prio-b");
-        assert_eq!(nice_of(mine), base);
+        assert_eq!(nice_of(std::process::id(), mine), base);
         assert_eq!(lower_threads_named("gaitq-prio-test"), 1);
-        assert_eq!(nice_of(mine), Some(BACKGROUND_NICE));
-        assert_eq!(nice_of(other), base);
+        assert_eq!(nice_of(std::process::id(), mine), Some(BACKGROUND_NICE));
+        assert_eq!(nice_of(std::process::id(), other), base);
         for (stop, h) in [(stop_mine, h1), (stop_other, h2)] {
             stop.send(()).unwrap();
             h.join().unwrap();
@@ -112,16 +120,16 @@ mod tests {
     fn the_calling_thread_is_lowered_alone() {
         // SAFETY: gettid has no preconditions.
         let me = unsafe { libc::gettid() } as u32;
-        let base = nice_of(me);
+        let base = nice_of(std::process::id(), me);
         let (tid, lowered) = std::thread::spawn(|| {
             lower_current_thread();
             // SAFETY: gettid has no preconditions.
             let tid = unsafe { libc::gettid() } as u32;
-            (tid, nice_of(tid))
+            (tid, nice_of(std::process::id(), tid))
         })
         .join()
         .unwrap();
         assert_eq!(lowered, Some(BACKGROUND_NICE), "thread {tid}");
-        assert_eq!(nice_of(me), base);
+        assert_eq!(nice_of(std::process::id(), me), base);
     }
 }

@@ -228,9 +228,14 @@ fn serve_keeps_its_data_in_gaitq_db_and_stops_cleanly_on_sigterm() {
     // SQLite's worker threads run at background priority (gaitq::priority).
     #[cfg(target_os = "linux")]
     {
-        let workers = thread_nices(child.0.id(), gaitq::storage::SQLITE_WORKER_THREAD);
+        use gaitq::priority::{nice_of, threads_named};
+        let pid = child.0.id();
+        let workers: Vec<Option<i32>> = threads_named(pid, gaitq::storage::SQLITE_WORKER_THREAD)
+            .into_iter()
+            .map(|tid| nice_of(pid, tid))
+            .collect();
         assert!(!workers.is_empty(), "no SQLite worker threads");
-        assert!(workers.iter().all(|&n| n == 19), "{workers:?}");
+        assert!(workers.iter().all(|&n| n == Some(19)), "{workers:?}");
     }
     let killed = Command::new("kill")
         .args(["-TERM", &child.0.id().to_string()])
@@ -356,23 +361,4 @@ fn angles_exports_mot_and_a_json_summary_of_the_real_trial() {
     assert!((60.0..130.0).contains(&cadence), "{cadence}");
     assert!(v["gait"]["left"]["strides"].as_u64().unwrap() >= 8);
     assert!(v["repetitions"].is_null());
-}
-
-/// The nice values of a process's threads whose names start with `prefix`.
-#[cfg(target_os = "linux")]
-fn thread_nices(pid: u32, prefix: &str) -> Vec<i32> {
-    let mut out = Vec::new();
-    for task in std::fs::read_dir(format!("/proc/{pid}/task"))
-        .unwrap()
-        .flatten()
-    {
-        let name = std::fs::read_to_string(task.path().join("comm")).unwrap_or_default();
-        let stat = std::fs::read_to_string(task.path().join("stat")).unwrap_or_default();
-        if name.starts_with(prefix) {
-            // Field 19 of stat; the fields after the name start at 3.
-            let after = &stat[stat.rfind(')').unwrap() + 2..];
-            out.push(after.split_whitespace().nth(16).unwrap().parse().unwrap());
-        }
-    }
-    out
 }
