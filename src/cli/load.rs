@@ -13,9 +13,9 @@ use anyhow::{Context, Result, bail};
 use clap::Args;
 use std::collections::VecDeque;
 use std::sync::Arc;
+use std::sync::Mutex;
 use std::sync::atomic::{AtomicU64, Ordering};
 use std::time::{Duration, Instant};
-use tokio::sync::Mutex;
 use tokio_stream::StreamExt;
 use tonic::transport::Channel;
 
@@ -66,7 +66,9 @@ struct Sample {
 struct Totals {
     /// How long each session took to open (µs): from the call to the
     /// server's response headers, which it sends once the session exists.
-    opens: std::sync::Mutex<Vec<u32>>,
+    opens: Mutex<Vec<u32>>,
+    /// Every answered message, added by each stream when it ends.
+    samples: Mutex<Vec<Sample>>,
     frames: AtomicU64,
     errors: AtomicU64,
     rejected: AtomicU64,
@@ -178,7 +180,6 @@ async fn run(args: LoadArgs) -> Result<()> {
     );
 
     let totals = Arc::new(Totals::default());
-    let latencies = Arc::new(Mutex::new(Vec::<Sample>::new()));
     let usage_before = args.server_pid.and_then(process_usage);
     let started = Instant::now();
     let deadline = started + Duration::from_secs_f64(args.duration);
@@ -195,7 +196,6 @@ async fn run(args: LoadArgs) -> Result<()> {
             args.max_frames,
             (started, deadline),
             totals.clone(),
-            latencies.clone(),
             // Spread the streams' phases over one send period.
             Duration::from_secs_f64(if args.rate > 0.0 {
                 (i as f64 / args.streams as f64) * args.batch as f64 / args.rate
@@ -213,7 +213,7 @@ async fn run(args: LoadArgs) -> Result<()> {
     let elapsed = started.elapsed().as_secs_f64();
     let usage_after = args.server_pid.and_then(process_usage);
 
-    let samples = std::mem::take(&mut *latencies.lock().await);
+    let samples = std::mem::take(&mut *totals.samples.lock().unwrap());
     if let Some(path) = &args.timeline {
         std::fs::write(path, timeline_csv(&samples))
             .with_context(|| format!("writing {}", path.display()))?;
@@ -296,7 +296,7 @@ struct Sender {
     seq: u64,
     motion: Arc<Vec<pb::ImuFrame>>,
     /// When each message went out, oldest first.
-    sent: Arc<std::sync::Mutex<VecDeque<Instant>>>,
+    sent: Arc<Mutex<VecDeque<Instant>>>,
 }
 
 #[allow(clippy::too_many_arguments)]
@@ -309,7 +309,6 @@ async fn one_stream(
     max_frames: u64,
     (started, deadline): (Instant, Instant),
     totals: Arc<Totals>,
-    latencies: Arc<Mutex<Vec<Sample>>>,
     phase: Duration,
 ) {
     let start = pb::JointAnglesRequest {
@@ -322,7 +321,7 @@ async fn one_stream(
     // The request stream makes each message when the transport asks for the
     // next one (no task or channel in between), so a message's send time
     // is when it goes to the connection.
-    let sent: Arc<std::sync::Mutex<VecDeque<Instant>>> = Arc::default();
+    let sent: Arc<Mutex<VecDeque<Instant>>> = Arc::default();
     let (opened, on_open) = tokio::sync::oneshot::channel::<()>();
     let sender = Sender {
         start: Some(start),
@@ -385,8 +384,11 @@ async fn one_stream(
     let t_open = Instant::now();
     let mut responses = match client.compute_joint_angles(requests).await {
         Ok(r) => {
-            let us = t_open.elapsed().as_micros().min(u128::from(u32::MAX)) as u32;
-            totals.opens.lock().unwrap().push(us);
+            totals
+                .opens
+                .lock()
+                .unwrap()
+                .push(saturating_u32(t_open.elapsed(), 1_000));
             let _ = opened.send(());
             r.into_inner()
         }
@@ -406,12 +408,9 @@ async fn one_stream(
             }) => {
                 let t0 = sent.lock().unwrap().pop_front();
                 if let Some(t0) = t0 {
-                    let clamp = |d: Duration, scale: u128| {
-                        (d.as_nanos() / scale).min(u128::from(u32::MAX)) as u32
-                    };
                     mine.push(Sample {
-                        sent_ms: clamp(t0.saturating_duration_since(started), 1_000_000),
-                        latency_us: clamp(t0.elapsed(), 1_000),
+                        sent_ms: saturating_u32(t0.saturating_duration_since(started), 1_000_000),
+                        latency_us: saturating_u32(t0.elapsed(), 1_000),
                     });
                 }
                 totals
@@ -443,7 +442,12 @@ async fn one_stream(
     if !ok {
         totals.errors.fetch_add(1, Ordering::Relaxed);
     }
-    latencies.lock().await.extend(mine);
+    totals.samples.lock().unwrap().extend(mine);
+}
+
+/// `d` in units of `unit_ns` nanoseconds, saturating at `u32::MAX`.
+fn saturating_u32(d: Duration, unit_ns: u128) -> u32 {
+    (d.as_nanos() / unit_ns).min(u128::from(u32::MAX)) as u32
 }
 
 /// The `p` quantile (nearest rank) of sorted microseconds, in ms.
