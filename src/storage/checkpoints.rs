@@ -5,8 +5,9 @@
 //! connection, `BEGIN`, `COMMIT` and (on SQLite) the write lock that the
 //! others then wait for. Instead every session hands its checkpoint to one
 //! writer task, which gathers what arrives within a short linger and saves
-//! it in one transaction (on PostgreSQL, up to four such rounds at once). Each session learns how its own checkpoint went;
-//! a failed one gives its frames back, so nothing accepted is lost.
+//! it in one transaction (on PostgreSQL, up to four such rounds at once).
+//! Each session learns how its own checkpoint went; a failed one gives its
+//! frames back, so nothing accepted is lost.
 
 use super::{Backend, SessionRecord, StorageError, Store, StoredFrame};
 use std::sync::Arc;
@@ -112,7 +113,7 @@ async fn write_rounds(store: Store, mut rx: mpsc::UnboundedReceiver<Job>, linger
             tokio::select! {
                 job = rx.recv() => match job {
                     Some(job) => {
-                        urgent = job.urgent;
+                        urgent |= job.urgent;
                         round.push(job);
                     }
                     None => break,
