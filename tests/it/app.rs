@@ -155,6 +155,21 @@ async fn drop_database(base: &str, name: &str) {
     admin.close().await;
 }
 
+/// What the health service says of `service` ("" for the whole server).
+pub async fn health_of(
+    channel: &Channel,
+    service: &str,
+) -> tonic_health::pb::health_check_response::ServingStatus {
+    tonic_health::pb::health_client::HealthClient::new(channel.clone())
+        .check(tonic_health::pb::HealthCheckRequest {
+            service: service.into(),
+        })
+        .await
+        .unwrap()
+        .into_inner()
+        .status()
+}
+
 /// Runs an async test body on both backends.
 #[macro_export]
 macro_rules! both_backends {

@@ -13,6 +13,7 @@ use tokio::sync::mpsc;
 use tokio_stream::StreamExt;
 use tokio_stream::wrappers::ReceiverStream;
 use tonic::Code;
+use tonic_health::pb::health_check_response::ServingStatus;
 
 const FIXTURE: &str = "synthetic/gait_noisefree.csv";
 
@@ -659,18 +660,7 @@ async fn shutdown_persists_open_sessions(b: Backend) {
     let (tx, mut stream) = open_stream(&app, session_start("p-stop")).await;
     tx.send(frames_request(f[..40].to_vec())).await.unwrap();
     let id = next_batch(&mut stream).await.session_id;
-    let mut health = tonic_health::pb::health_client::HealthClient::new(app.channel.clone());
-    let serving = health
-        .check(tonic_health::pb::HealthCheckRequest {
-            service: String::new(),
-        })
-        .await
-        .unwrap()
-        .into_inner();
-    assert_eq!(
-        serving.status(),
-        tonic_health::pb::health_check_response::ServingStatus::Serving
-    );
+    assert_eq!(health_of(&app.channel, "").await, ServingStatus::Serving);
 
     app.shut_down().await;
     // The open stream was told, and its session saved.
@@ -703,19 +693,12 @@ async fn health_goes_not_serving_while_draining(b: Backend) {
         .await
         .unwrap();
     next_batch(&mut stream).await;
-    let health = tonic_health::pb::health_client::HealthClient::new(app.channel.clone());
     let _ = app.shutdown_handle().expect("not yet shut down").send(());
+    let channel = app.channel.clone();
     eventually("health NOT_SERVING", || {
-        let mut h = health.clone();
+        let channel = channel.clone();
         async move {
-            let r = h
-                .check(tonic_health::pb::HealthCheckRequest {
-                    service: "gaitq.v1.GaitService".into(),
-                })
-                .await
-                .unwrap()
-                .into_inner();
-            r.status() == tonic_health::pb::health_check_response::ServingStatus::NotServing
+            health_of(&channel, "gaitq.v1.GaitService").await == ServingStatus::NotServing
         }
     })
     .await;
@@ -787,17 +770,9 @@ async fn health_and_reflection_answer(b: Backend) {
     let Some(app) = spawn_app(b).await else {
         return;
     };
-    let mut health = tonic_health::pb::health_client::HealthClient::new(app.channel.clone());
-    let r = health
-        .check(tonic_health::pb::HealthCheckRequest {
-            service: "gaitq.v1.GaitService".into(),
-        })
-        .await
-        .unwrap()
-        .into_inner();
     assert_eq!(
-        r.status(),
-        tonic_health::pb::health_check_response::ServingStatus::Serving
+        health_of(&app.channel, "gaitq.v1.GaitService").await,
+        ServingStatus::Serving
     );
 
     use tonic_reflection::pb::v1::{
