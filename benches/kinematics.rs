@@ -2,8 +2,8 @@
 //! 1-million-frame batch. `cargo bench --bench kinematics`.
 
 use divan::{Bencher, black_box, counter::ItemsCount};
+use gaitq::analysis::Window;
 use gaitq::kinematics::{Calibration, CalibrationOptions, FrameAngles, SensorFrame, Solver};
-use gaitq::pipeline::Window;
 use gaitq::sim::{SimOptions, simulate};
 
 fn main() {
@@ -18,7 +18,7 @@ fn setup(frames: usize) -> (Solver, Vec<SensorFrame>) {
         ..SimOptions::default()
     });
     let rec = sim.recording;
-    let cal = Calibration::n_pose(
+    let cal = Calibration::compute(
         &rec.frames[Window::FirstSeconds(2.0).frames(&rec)],
         &CalibrationOptions::default(),
     )

@@ -1,3 +1,5 @@
+mod cli;
+
 fn main() -> std::process::ExitCode {
-    gaitq::cli::main()
+    cli::main()
 }

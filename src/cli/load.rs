@@ -1,23 +1,11 @@
-//! `gaitq load`: a bounded load generator for a running server (loopback).
-//!
-//! N concurrent sessions, each its own patient (calibrated first), send
-//! simulated gait at R Hz in messages of B frames (R = 0: as fast as the
-//! server takes them) for a fixed time or frame count, then half-close.
-//! Latency is from sending a message to receiving its angle batch.
+//! `gaitq load`: a bounded load generator for a running server (loopback
+//! only), and its report: throughput, latency, session opens and, given
+//! the server's pid, its CPU time and peak memory.
 
-use crate::grpc::pb::{
-    self, gait_service_client::GaitServiceClient, joint_angles_response::Msg as Out,
-};
-use crate::sim::{SimOptions, simulate};
 use anyhow::{Context, Result, bail};
 use clap::Args;
-use std::collections::VecDeque;
-use std::sync::Arc;
-use std::sync::Mutex;
-use std::sync::atomic::{AtomicU64, Ordering};
+use gaitq::grpc::load::{LoadPlan, LoadResult, Sample, prepare};
 use std::time::{Duration, Instant};
-use tokio_stream::StreamExt;
-use tonic::transport::Channel;
 
 #[derive(Debug, Args)]
 pub struct LoadArgs {
@@ -54,30 +42,6 @@ pub struct LoadArgs {
     pub timeline: Option<std::path::PathBuf>,
 }
 
-/// One answered message: when it was sent (ms from the start) and how
-/// long its answer took (µs).
-#[derive(Clone, Copy)]
-struct Sample {
-    sent_ms: u32,
-    latency_us: u32,
-}
-
-#[derive(Default)]
-struct Totals {
-    /// How long each session took to open (µs): from the call to the
-    /// server's response headers, which it sends once the session exists.
-    opens: Mutex<Vec<u32>>,
-    /// Every answered message, added by each stream when it ends.
-    samples: Mutex<Vec<Sample>>,
-    frames: AtomicU64,
-    errors: AtomicU64,
-    rejected: AtomicU64,
-    /// Microseconds from the start to the last angle batch of any stream.
-    last_batch_us: AtomicU64,
-    /// The longest wait from a stream's last angle batch to its summary, µs.
-    summary_wait_us: AtomicU64,
-}
-
 /// Process CPU seconds (user + system) and peak resident memory (kB).
 fn process_usage(pid: u32) -> Option<(f64, u64)> {
     let stat = std::fs::read_to_string(format!("/proc/{pid}/stat")).ok()?;
@@ -96,21 +60,6 @@ fn process_usage(pid: u32) -> Option<(f64, u64)> {
     Some((ticks / 100.0, hwm))
 }
 
-fn wire_frames() -> (Vec<pb::ImuFrame>, Vec<pb::ImuFrame>) {
-    let sim = simulate(&SimOptions {
-        duration_s: 12.0,
-        noise_deg: 0.5,
-        turn_deg_per_s: 10.0,
-        ..SimOptions::default()
-    });
-    let rec = &sim.recording;
-    let frames: Vec<pb::ImuFrame> = (0..rec.len())
-        .map(|i| crate::client::wire_frame(rec, i))
-        .collect();
-    let npose = frames[..120].to_vec();
-    (npose, frames[120..].to_vec())
-}
-
 pub fn load(args: LoadArgs) -> Result<()> {
     if !(args.server.starts_with("http://127.")
         || args.server.starts_with("http://localhost")
@@ -126,102 +75,51 @@ pub fn load(args: LoadArgs) -> Result<()> {
     if args.streams == 0 || args.batch == 0 || args.rate < 0.0 {
         bail!("--streams and --batch must be positive, --rate not negative");
     }
-    super::server::runtime()?.block_on(run(args))
+    super::serve::init_logging(super::serve::LogFormat::Text);
+    gaitq::sys::runtime()
+        .context("starting the async runtime")?
+        .block_on(run(args))
 }
 
 async fn run(args: LoadArgs) -> Result<()> {
-    let connections = if args.connections == 0 {
-        args.streams.div_ceil(100)
-    } else {
-        args.connections
+    let plan = LoadPlan {
+        server: args.server.clone(),
+        streams: args.streams,
+        rate: args.rate,
+        batch: args.batch,
+        duration: Duration::from_secs_f64(args.duration),
+        max_frames: args.max_frames,
+        connections: args.connections,
+        patient_prefix: args.patient_prefix.clone(),
     };
-    let mut channels = Vec::new();
-    for _ in 0..connections {
-        let ch = Channel::from_shared(args.server.clone())?
-            .initial_connection_window_size(8 * 1024 * 1024)
-            .initial_stream_window_size(1024 * 1024)
-            .connect()
-            .await
-            .with_context(|| format!("connecting to {}", args.server))?;
-        channels.push(ch);
-    }
-    let (npose, motion) = wire_frames();
-    let (npose, motion) = (Arc::new(npose), Arc::new(motion));
-
-    // Calibrate every stream's patient first (not measured).
     let t = Instant::now();
-    let mut cals = tokio::task::JoinSet::new();
-    for i in 0..args.streams {
-        let mut client = GaitServiceClient::new(channels[i % connections].clone());
-        let patient = format!("{}-{i}", args.patient_prefix);
-        let npose = npose.clone();
-        cals.spawn(async move {
-            let mut reqs = vec![pb::CalibrateRequest {
-                msg: Some(pb::calibrate_request::Msg::Start(pb::CalibrationStart {
-                    patient_id: patient,
-                    ..Default::default()
-                })),
-            }];
-            reqs.push(pb::CalibrateRequest {
-                msg: Some(pb::calibrate_request::Msg::Frames(pb::FrameBatch {
-                    frames: npose.to_vec(),
-                })),
-            });
-            client.calibrate(tokio_stream::iter(reqs)).await.map(|_| ())
-        });
-    }
-    while let Some(r) = cals.join_next().await {
-        r?.context("calibrating a load patient")?;
-    }
+    let prepared = prepare(plan)
+        .await
+        .with_context(|| format!("preparing the load on {}", args.server))?;
     eprintln!(
         "calibrated {} patients in {:.2} s",
         args.streams,
         t.elapsed().as_secs_f64()
     );
-
-    let totals = Arc::new(Totals::default());
     let usage_before = args.server_pid.and_then(process_usage);
-    let started = Instant::now();
-    let deadline = started + Duration::from_secs_f64(args.duration);
-    let mut tasks = tokio::task::JoinSet::new();
-    for i in 0..args.streams {
-        let client = GaitServiceClient::new(channels[i % connections].clone());
-        let patient = format!("{}-{i}", args.patient_prefix);
-        tasks.spawn(one_stream(
-            client,
-            patient,
-            motion.clone(),
-            args.rate,
-            args.batch,
-            args.max_frames,
-            (started, deadline),
-            totals.clone(),
-            // Spread the streams' phases over one send period.
-            Duration::from_secs_f64(if args.rate > 0.0 {
-                (i as f64 / args.streams as f64) * args.batch as f64 / args.rate
-            } else {
-                0.0
-            }),
-        ));
-    }
-    while let Some(r) = tasks.join_next().await {
-        if let Err(e) = r {
-            eprintln!("stream task failed: {e}");
-            totals.errors.fetch_add(1, Ordering::Relaxed);
-        }
-    }
-    let elapsed = started.elapsed().as_secs_f64();
+    let result = prepared.run().await;
     let usage_after = args.server_pid.and_then(process_usage);
-
-    let samples = std::mem::take(&mut *totals.samples.lock().unwrap());
     if let Some(path) = &args.timeline {
-        std::fs::write(path, timeline_csv(&samples))
+        std::fs::write(path, timeline_csv(&result.samples))
             .with_context(|| format!("writing {}", path.display()))?;
     }
-    let mut lat: Vec<u32> = samples.iter().map(|s| s.latency_us).collect();
+    print_result(&args, &result, usage_before.zip(usage_after));
+    if result.errors > 0 {
+        bail!("{} stream errors", result.errors);
+    }
+    Ok(())
+}
+
+fn print_result(args: &LoadArgs, r: &LoadResult, usage: Option<((f64, u64), (f64, u64))>) {
+    let mut lat: Vec<u32> = r.samples.iter().map(|s| s.latency_us).collect();
     lat.sort_unstable();
     let pct = |p: f64| percentile_ms(&lat, p);
-    let frames = totals.frames.load(Ordering::Relaxed);
+    let elapsed = r.elapsed_s;
     println!(
         "load: {} streams, {} Hz, {} frames/message, {:.1} s, {} connection(s)",
         args.streams,
@@ -232,19 +130,18 @@ async fn run(args: LoadArgs) -> Result<()> {
         },
         args.batch,
         elapsed,
-        connections
+        r.connections
     );
-    let streaming = totals.last_batch_us.load(Ordering::Relaxed) as f64 / 1e6;
-    println!("  frames answered      {frames}");
+    println!("  frames answered      {}", r.frames);
     println!(
         "  throughput           {:.0} frames/s while streaming ({:.2} s to the last angle batch); {:.0} frames/s over the whole run",
-        frames as f64 / streaming.max(1e-9),
-        streaming,
-        frames as f64 / elapsed
+        r.frames as f64 / r.streaming_s.max(1e-9),
+        r.streaming_s,
+        r.frames as f64 / elapsed
     );
     println!(
         "  summary              at most {:.3} s after a stream's last angle batch (saving, gait figures)",
-        totals.summary_wait_us.load(Ordering::Relaxed) as f64 / 1e6
+        r.summary_wait_s
     );
     println!(
         "  latency (ms)         p50 {:.3}   p99 {:.3}   p99.9 {:.3}   max {:.3}   ({} messages)",
@@ -254,7 +151,7 @@ async fn run(args: LoadArgs) -> Result<()> {
         pct(1.0),
         lat.len()
     );
-    let mut opens = std::mem::take(&mut *totals.opens.lock().unwrap());
+    let mut opens = r.opens_us.clone();
     opens.sort_unstable();
     println!(
         "  session open (ms)    p50 {:.3}   p99 {:.3}   max {:.3}   ({} sessions; each stream's frames start once it is open)",
@@ -265,189 +162,18 @@ async fn run(args: LoadArgs) -> Result<()> {
     );
     println!(
         "  errors               {}   rejected frames {}",
-        totals.errors.load(Ordering::Relaxed),
-        totals.rejected.load(Ordering::Relaxed)
+        r.errors, r.rejected
     );
-    match (usage_before, usage_after) {
-        (Some((c0, _)), Some((c1, hwm))) => println!(
+    match usage {
+        Some(((c0, _), (c1, hwm))) => println!(
             "  server               CPU {:.2} s over {:.1} s ({:.0} % of one core), peak RSS {:.1} MiB",
             c1 - c0,
             elapsed,
             100.0 * (c1 - c0) / elapsed,
             hwm as f64 / 1024.0
         ),
-        _ => println!("  server               (pass --server-pid to report its CPU and memory)"),
+        None => println!("  server               (pass --server-pid to report its CPU and memory)"),
     }
-    if totals.errors.load(Ordering::Relaxed) > 0 {
-        bail!("{} stream errors", totals.errors.load(Ordering::Relaxed));
-    }
-    Ok(())
-}
-
-/// The state of one stream's requests.
-struct Sender {
-    start: Option<pb::JointAnglesRequest>,
-    /// Resolves when the server has opened the session.
-    opened: Option<tokio::sync::oneshot::Receiver<()>>,
-    /// Slept once before the first batch, to spread the streams' ticks.
-    phase: Option<Duration>,
-    period: Option<Duration>,
-    ticker: Option<tokio::time::Interval>,
-    seq: u64,
-    motion: Arc<Vec<pb::ImuFrame>>,
-    /// When each message went out, oldest first.
-    sent: Arc<Mutex<VecDeque<Instant>>>,
-}
-
-#[allow(clippy::too_many_arguments)]
-async fn one_stream(
-    mut client: GaitServiceClient<Channel>,
-    patient: String,
-    motion: Arc<Vec<pb::ImuFrame>>,
-    rate: f64,
-    batch: usize,
-    max_frames: u64,
-    (started, deadline): (Instant, Instant),
-    totals: Arc<Totals>,
-    phase: Duration,
-) {
-    let start = pb::JointAnglesRequest {
-        msg: Some(pb::joint_angles_request::Msg::Start(pb::SessionStart {
-            patient_id: patient,
-            label: "load".into(),
-            ..Default::default()
-        })),
-    };
-    // The request stream makes each message when the transport asks for the
-    // next one (no task or channel in between), so a message's send time
-    // is when it goes to the connection.
-    let sent: Arc<Mutex<VecDeque<Instant>>> = Arc::default();
-    let (opened, on_open) = tokio::sync::oneshot::channel::<()>();
-    let sender = Sender {
-        start: Some(start),
-        opened: Some(on_open),
-        phase: Some(phase),
-        period: (rate > 0.0).then(|| Duration::from_secs_f64(batch as f64 / rate)),
-        ticker: None,
-        seq: 0,
-        motion,
-        sent: sent.clone(),
-    };
-    let requests = futures_util::stream::unfold(sender, move |mut s| async move {
-        if let Some(start) = s.start.take() {
-            return Some((start, s));
-        }
-        // Frames follow once the session is open (or never, if it fails).
-        if let Some(on_open) = s.opened.take()
-            && on_open.await.is_err()
-        {
-            return None;
-        }
-        if let Some(phase) = s.phase.take() {
-            tokio::time::sleep(phase).await;
-            s.ticker = s.period.map(|p| {
-                let mut i = tokio::time::interval(p);
-                i.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Burst);
-                i
-            });
-        }
-        // Past the deadline or the frame limit the stream ends: a half-close.
-        if Instant::now() >= deadline || (max_frames != 0 && s.seq >= max_frames) {
-            return None;
-        }
-        if let Some(t) = s.ticker.as_mut() {
-            t.tick().await;
-        }
-        let n = if max_frames == 0 {
-            batch
-        } else {
-            batch.min((max_frames - s.seq) as usize)
-        };
-        let frames: Vec<pb::ImuFrame> = (0..n)
-            .map(|k| {
-                let q = s.seq + k as u64;
-                let mut f = s.motion[(q as usize) % s.motion.len()];
-                f.seq = q + 1;
-                f.timestamp_us = (q as i64) * 16_667;
-                f
-            })
-            .collect();
-        s.seq += n as u64;
-        s.sent.lock().unwrap().push_back(Instant::now());
-        let msg = pb::JointAnglesRequest {
-            msg: Some(pb::joint_angles_request::Msg::Frames(pb::FrameBatch {
-                frames,
-            })),
-        };
-        Some((msg, s))
-    });
-    let t_open = Instant::now();
-    let mut responses = match client.compute_joint_angles(requests).await {
-        Ok(r) => {
-            totals
-                .opens
-                .lock()
-                .unwrap()
-                .push(saturating_u32(t_open.elapsed(), 1_000));
-            let _ = opened.send(());
-            r.into_inner()
-        }
-        Err(e) => {
-            eprintln!("open: {e}");
-            totals.errors.fetch_add(1, Ordering::Relaxed);
-            return;
-        }
-    };
-    let mut mine = Vec::new();
-    let mut ok = false;
-    let mut last_batch: Option<Instant> = None;
-    while let Some(msg) = responses.next().await {
-        match msg {
-            Ok(pb::JointAnglesResponse {
-                msg: Some(Out::Angles(b)),
-            }) => {
-                let t0 = sent.lock().unwrap().pop_front();
-                if let Some(t0) = t0 {
-                    mine.push(Sample {
-                        sent_ms: saturating_u32(t0.saturating_duration_since(started), 1_000_000),
-                        latency_us: saturating_u32(t0.elapsed(), 1_000),
-                    });
-                }
-                totals
-                    .frames
-                    .fetch_add(b.frames.len() as u64, Ordering::Relaxed);
-                totals
-                    .rejected
-                    .fetch_add(b.rejected.len() as u64, Ordering::Relaxed);
-                last_batch = Some(Instant::now());
-            }
-            Ok(pb::JointAnglesResponse {
-                msg: Some(Out::Summary(_)),
-            }) => {
-                ok = true;
-                if let Some(t) = last_batch {
-                    let wait = t.elapsed().as_micros() as u64;
-                    totals.summary_wait_us.fetch_max(wait, Ordering::Relaxed);
-                    let at = t.duration_since(started).as_micros() as u64;
-                    totals.last_batch_us.fetch_max(at, Ordering::Relaxed);
-                }
-            }
-            Ok(_) => {}
-            Err(e) => {
-                eprintln!("stream: {e}");
-                break;
-            }
-        }
-    }
-    if !ok {
-        totals.errors.fetch_add(1, Ordering::Relaxed);
-    }
-    totals.samples.lock().unwrap().extend(mine);
-}
-
-/// `d` in units of `unit_ns` nanoseconds, saturating at `u32::MAX`.
-fn saturating_u32(d: Duration, unit_ns: u128) -> u32 {
-    (d.as_nanos() / unit_ns).min(u128::from(u32::MAX)) as u32
 }
 
 /// The `p` quantile (nearest rank) of sorted microseconds, in ms.

@@ -1,10 +1,17 @@
-//! The command line: argument parsing and the offline tools. Each command
-//! is a thin shell over the library; errors go to stderr with exit code 1.
+//! The command line: one file per command, `args` for the argument groups
+//! they share. Each command is a thin shell over the library; errors go to
+//! stderr with exit code 1.
 
+mod angles;
+mod args;
+mod compare;
+mod demo;
 mod load;
-mod offline;
 mod replay;
-mod server;
+mod report;
+mod serve;
+mod simulate;
+mod validate;
 
 use clap::{Parser, Subcommand};
 use std::process::ExitCode;
@@ -15,7 +22,7 @@ use std::process::ExitCode;
     version,
     about = "IMU-to-body alignment and ISB joint angles from seven IMUs"
 )]
-pub struct Cli {
+struct Cli {
     #[command(subcommand)]
     command: Command,
 }
@@ -23,41 +30,41 @@ pub struct Cli {
 #[derive(Debug, Subcommand)]
 enum Command {
     /// Calibrate a recording on its still window and write every frame's angles.
-    Angles(offline::AnglesArgs),
+    Angles(angles::AnglesArgs),
     /// Write a synthetic seven-IMU recording and its ground-truth angles.
-    Simulate(offline::SimulateArgs),
+    Simulate(simulate::SimulateArgs),
     /// RMSE, bias and CMC per angle between two angle files (resampled to a common time base).
-    Compare(offline::CompareArgs),
+    Compare(compare::CompareArgs),
     /// An HTML report with plots of a recording, an angles file or a stored session.
-    Report(offline::ReportArgs),
+    Report(report::ReportArgs),
     /// Stream a recording to a server as an edge gateway would (reconnects and resumes).
     Replay(replay::ReplayArgs),
     /// One command for a newcomer: a server in-process, the real Xsens trial through gRPC, a report.
-    Demo(replay::DemoArgs),
+    Demo(demo::DemoArgs),
     /// Run the gRPC service (migrates the database first).
-    Serve(server::ServeArgs),
+    Serve(serve::ServeArgs),
     /// Run the database migrations and exit.
-    Migrate(server::DatabaseArgs),
+    Migrate(args::DatabaseArgs),
     /// Load-test a running server over loopback (bounded in time and count).
     Load(load::LoadArgs),
     /// Reproduce the seed's validation in simulation.
     #[command(subcommand)]
-    Validate(offline::ValidateCommand),
+    Validate(validate::ValidateCommand),
 }
 
 /// Parses the arguments and runs the command.
 pub fn main() -> ExitCode {
     let cli = Cli::parse();
     let result = match cli.command {
-        Command::Angles(args) => offline::angles(args),
-        Command::Simulate(args) => offline::simulate(args),
-        Command::Validate(cmd) => offline::validate(cmd),
-        Command::Compare(args) => offline::compare(args),
-        Command::Report(args) => offline::report(args),
+        Command::Angles(args) => angles::angles(args),
+        Command::Simulate(args) => simulate::simulate(args),
+        Command::Validate(cmd) => validate::validate(cmd),
+        Command::Compare(args) => compare::compare(args),
+        Command::Report(args) => report::report(args),
         Command::Replay(args) => replay::replay(args),
-        Command::Demo(args) => replay::demo(args),
-        Command::Serve(args) => server::serve(args),
-        Command::Migrate(args) => server::migrate(args),
+        Command::Demo(args) => demo::demo(args),
+        Command::Serve(args) => serve::serve(args),
+        Command::Migrate(args) => serve::migrate(args),
         Command::Load(args) => load::load(args),
     };
     match result {

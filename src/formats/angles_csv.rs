@@ -5,32 +5,8 @@
 
 use super::{FormatError, ReadError, write_number};
 use crate::kinematics::{AngleKind, FrameAngles, Joint};
+use crate::model::AngleSeries;
 use std::io::{BufRead, Write};
-
-/// Angles over time.
-#[derive(Clone, Debug, Default, PartialEq)]
-pub struct AngleSeries {
-    pub times: Vec<f64>,
-    pub frames: Vec<FrameAngles>,
-}
-
-impl AngleSeries {
-    pub fn len(&self) -> usize {
-        self.frames.len()
-    }
-
-    pub fn is_empty(&self) -> bool {
-        self.frames.is_empty()
-    }
-
-    /// One angle's values over time (`None` where the joint was absent).
-    pub fn column(&self, joint: Joint, angle: AngleKind) -> Vec<Option<f64>> {
-        self.frames
-            .iter()
-            .map(|f| f.get(joint).map(|a| a[angle.index()]))
-            .collect()
-    }
-}
 
 /// The 19 column names.
 pub fn header() -> Vec<String> {

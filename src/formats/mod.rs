@@ -12,45 +12,9 @@ pub mod sto;
 pub mod summary_json;
 pub mod xsens;
 
-pub use xsens::ImportReport;
+use crate::model::{AngleSeries, ImportReport, Recording};
 
-use crate::kinematics::SensorFrame;
 use std::fmt;
-
-/// A recording: one time stamp (seconds) and one sensor frame per sample.
-#[derive(Clone, Debug, Default, PartialEq)]
-pub struct Recording {
-    pub times: Vec<f64>,
-    pub frames: Vec<SensorFrame>,
-}
-
-impl Recording {
-    pub fn len(&self) -> usize {
-        self.frames.len()
-    }
-
-    pub fn is_empty(&self) -> bool {
-        self.frames.is_empty()
-    }
-
-    /// The indices of the frames with `from ≤ t < to`.
-    pub fn window(&self, from: f64, to: f64) -> std::ops::Range<usize> {
-        let start = self.times.partition_point(|&t| t < from);
-        let end = self.times.partition_point(|&t| t < to);
-        start..end.max(start)
-    }
-
-    /// The sample rate estimated from the median time step, in Hz.
-    pub fn rate_hz(&self) -> Option<f64> {
-        let mut steps: Vec<f64> = self.times.windows(2).map(|w| w[1] - w[0]).collect();
-        if steps.is_empty() {
-            return None;
-        }
-        steps.sort_by(f64::total_cmp);
-        let median = steps[steps.len() / 2];
-        (median > 0.0).then(|| 1.0 / median)
-    }
-}
 
 /// A malformed input file: where, and what is wrong.
 #[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
@@ -160,6 +124,6 @@ pub fn import(path: &std::path::Path) -> Result<(Recording, ImportReport), ReadE
 }
 
 /// Reads an angles CSV file.
-pub fn read_angles(path: &std::path::Path) -> Result<angles_csv::AngleSeries, ReadError> {
+pub fn read_angles(path: &std::path::Path) -> Result<AngleSeries, ReadError> {
     angles_csv::read(open(path)?, &path.display().to_string())
 }

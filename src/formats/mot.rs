@@ -9,8 +9,8 @@
 //! model and are left out. A frame whose joint is missing holds `nan`, which
 //! OpenSim reads as missing.
 
-use super::angles_csv::AngleSeries;
 use crate::kinematics::{Joint, JointKind, Side};
+use crate::model::AngleSeries;
 use std::io::Write;
 
 /// `(column, joint, angle index)` in file order.

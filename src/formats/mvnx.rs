@@ -5,10 +5,11 @@
 //! counted. Sensors on other segments (T8, hands, …) are ignored.
 
 use super::imu_names::{mvn_label, mvn_segment};
-use super::xsens::ImportReport;
-use super::{FormatError, ReadError, Recording};
+use super::{FormatError, ReadError};
 use crate::kinematics::rotation::unit_quaternion;
 use crate::kinematics::{SEGMENTS, SensorFrame};
+use crate::model::ImportReport;
+use crate::model::Recording;
 use quick_xml::events::{BytesStart, Event};
 use std::io::Write;
 

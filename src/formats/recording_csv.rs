@@ -6,9 +6,10 @@
 //! non-finite, zero or clearly non-unit one is an error naming the line and
 //! the column.
 
-use super::{FormatError, ReadError, Recording, write_number};
+use super::{FormatError, ReadError, write_number};
 use crate::kinematics::rotation::unit_quaternion;
 use crate::kinematics::{SEGMENTS, SensorFrame};
+use crate::model::Recording;
 use std::io::{BufRead, Write};
 
 const COMPONENTS: [&str; 4] = ["w", "x", "y", "z"];

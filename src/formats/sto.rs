@@ -5,10 +5,11 @@
 //! IMUs (`torso_imu`) are ignored; a segment without a column is missing.
 
 use super::imu_names::{opensense_name, opensense_segment};
-use super::xsens::ImportReport;
-use super::{FormatError, ReadError, Recording};
+use super::{FormatError, ReadError};
 use crate::kinematics::rotation::unit_quaternion;
 use crate::kinematics::{SEGMENTS, SensorFrame};
+use crate::model::ImportReport;
+use crate::model::Recording;
 use std::io::{BufRead, Write};
 
 pub fn read(reader: impl BufRead, source: &str) -> Result<(Recording, ImportReport), ReadError> {

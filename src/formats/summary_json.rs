@@ -1,9 +1,9 @@
 //! A recording's summary as JSON: per-angle figures, gait figures or
 //! repetitions, calibration quality. Field names are part of the contract.
 
+use crate::analysis::Analysis;
 use crate::kinematics::stats::AngleStats;
 use crate::kinematics::{AngleKind, Joint, JointKind, SEGMENTS};
-use crate::pipeline::Analysis;
 use serde_json::{Value, json};
 
 pub fn summary(a: &Analysis, source: &str) -> Value {

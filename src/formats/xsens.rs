@@ -10,20 +10,13 @@
 //! how many were missing where.
 
 use super::imu_names::{any_segment, opensense_name, opensense_segment};
-use super::{FormatError, ReadError, Recording, open};
+use super::{FormatError, ReadError, open};
 use crate::kinematics::rotation::unit_quaternion;
 use crate::kinematics::{Quat, SEGMENTS, Segment, SensorFrame};
+use crate::model::{ImportReport, Recording};
 use nalgebra::{Matrix3, Rotation3};
 use std::io::{BufRead, Write};
 use std::path::{Path, PathBuf};
-
-/// What an import found and what it had to leave out.
-#[derive(Clone, Debug, Default, PartialEq)]
-pub struct ImportReport {
-    pub format: &'static str,
-    pub rate_hz: Option<f64>,
-    pub notes: Vec<String>,
-}
 
 const WRAP: i64 = 65_536;
 

@@ -2,12 +2,13 @@
 
 use super::error::ServiceError;
 use super::pb;
-use crate::clock::rfc3339;
 use crate::kinematics::calibration::ReferencePose;
 use crate::kinematics::gait::{SessionFigures, SideFigures};
 use crate::kinematics::{AngleKind, FrameAngles, Joint, JointAngles, Quat, SEGMENTS};
-use crate::session::{RawFrame, SessionState};
-use crate::storage::{SessionRecord, SessionStatus, StoredCalibration};
+use crate::model::{AngleSeries, Recording};
+use crate::session::{RawFrame, SessionRecord, SessionState, SessionStatus};
+use crate::storage::{StoredCalibration, StoredFrame};
+use crate::sys::clock::rfc3339;
 
 fn components(q: &Option<pb::Quaternion>) -> Option<[f64; 4]> {
     q.as_ref().map(|q| {
@@ -225,14 +226,14 @@ fn side_gait(s: &SideFigures) -> pb::SideGait {
         strides: s.strides as u32,
         stride_time_mean_s: s.stride_time_mean_s,
         stride_time_cv_pct: s.stride_time_cv_pct,
-        stance_fraction: s.stance_fraction.is_finite().then_some(s.stance_fraction),
+        stance_fraction: s.stance_fraction,
         initial_contacts_s: s.events.initial_contacts.clone(),
         toe_offs_s: s.events.toe_offs.clone(),
     }
 }
 
 /// A stored frame as the wire's angle frame.
-pub fn stored_angle_frame(f: &crate::storage::StoredFrame) -> pb::AngleFrame {
+pub fn stored_angle_frame(f: &StoredFrame) -> pb::AngleFrame {
     let raw = RawFrame {
         seq: f.seq,
         timestamp_us: f.timestamp_us,
@@ -242,7 +243,7 @@ pub fn stored_angle_frame(f: &crate::storage::StoredFrame) -> pb::AngleFrame {
 }
 
 /// Frame `i` of a recording on the wire (what a gateway sends): `seq = i + 1`.
-pub fn imu_frame(rec: &crate::formats::Recording, i: usize) -> pb::ImuFrame {
+pub fn imu_frame(rec: &Recording, i: usize) -> pb::ImuFrame {
     let o = &rec.frames[i].orientations;
     let q = |k: usize| o[k].as_ref().map(quaternion);
     pb::ImuFrame {
@@ -260,12 +261,12 @@ pub fn imu_frame(rec: &crate::formats::Recording, i: usize) -> pb::ImuFrame {
 
 /// Angle frames from the wire as an angle series (time from `timestamp_us`):
 /// the inverse of [`angle_frame`].
-pub fn angle_series(frames: &[pb::AngleFrame]) -> crate::formats::angles_csv::AngleSeries {
+pub fn angle_series(frames: &[pb::AngleFrame]) -> AngleSeries {
     let j = |a: &Option<pb::JointAngles>| {
         a.as_ref()
             .map(|a| [a.flexion, a.adduction, a.internal_rotation])
     };
-    crate::formats::angles_csv::AngleSeries {
+    AngleSeries {
         times: frames.iter().map(|f| f.timestamp_us as f64 / 1e6).collect(),
         frames: frames
             .iter()
@@ -280,5 +281,78 @@ pub fn angle_series(frames: &[pb::AngleFrame]) -> crate::formats::angles_csv::An
                 ],
             })
             .collect(),
+    }
+}
+
+/// A wire calibration as the client's view.
+pub fn calibration_info(c: &pb::Calibration) -> super::client::CalibrationInfo {
+    super::client::CalibrationInfo {
+        calibration_id: c.calibration_id.clone(),
+        patient_id: c.patient_id.clone(),
+        version: c.version,
+        method: pb::CalibrationMethod::try_from(c.method)
+            .map_or("?", |m| m.as_str_name())
+            .to_owned(),
+        heading_deg: c.heading_deg,
+        window_frames: c.window_frames,
+        pelvis_forward_axis: c.pelvis_forward_axis.clone(),
+        created_at: c.created_at.clone(),
+        sensors: c
+            .quality
+            .iter()
+            .map(|q| (q.segment.clone(), q.stillness_deg, q.samples as usize))
+            .collect(),
+        warnings: c.warnings.clone(),
+    }
+}
+
+/// A wire session summary as the client's view.
+pub fn session_info(s: &pb::SessionSummary) -> super::client::SessionInfo {
+    use super::client::{AngleRange, GaitInfo, SessionInfo, SideGaitInfo};
+    let side = |g: &Option<pb::SideGait>| {
+        g.as_ref()
+            .map_or_else(SideGaitInfo::default, |g| SideGaitInfo {
+                strides: g.strides,
+                stride_time_mean_s: g.stride_time_mean_s,
+                stride_time_cv_pct: g.stride_time_cv_pct,
+                stance_fraction: g.stance_fraction,
+                events: crate::kinematics::gait::SideEvents {
+                    initial_contacts: g.initial_contacts_s.clone(),
+                    toe_offs: g.toe_offs_s.clone(),
+                    mid_swings: Vec::new(),
+                },
+            })
+    };
+    SessionInfo {
+        session_id: s.session_id.clone(),
+        patient_id: s.patient_id.clone(),
+        calibration_id: s.calibration_id.clone(),
+        label: s.label.clone(),
+        status: match pb::SessionStatus::try_from(s.status) {
+            Ok(pb::SessionStatus::Open) => Some(SessionStatus::Open),
+            Ok(pb::SessionStatus::Completed) => Some(SessionStatus::Completed),
+            Ok(pb::SessionStatus::Interrupted) => Some(SessionStatus::Interrupted),
+            _ => None,
+        },
+        frames_accepted: s.frames_accepted,
+        frames_rejected: s.frames_rejected,
+        frames_duplicate: s.frames_duplicate,
+        duration_s: s.duration_s,
+        angles: s
+            .angles
+            .iter()
+            .map(|a| AngleRange {
+                angle: a.angle.clone(),
+                min: a.min,
+                max: a.max,
+                mean: a.mean,
+                range_of_motion: a.range_of_motion,
+            })
+            .collect(),
+        gait: s.gait.as_ref().map(|g| GaitInfo {
+            cadence_steps_per_min: g.cadence_steps_per_min,
+            sides: [side(&g.left), side(&g.right)],
+        }),
+        repetitions: s.repetitions.as_ref().map(|r| (r.angle.clone(), r.count)),
     }
 }

@@ -1,61 +1,301 @@
 //! The service's errors and their one mapping to gRPC status codes.
+//!
+//! Every status carries a `google.rpc.ErrorInfo` (domain `gaitq.v1`) whose
+//! `reason` is one of [`Reason`], and, when a request field is at fault, a
+//! `google.rpc.BadRequest` naming it; a retryable one carries a
+//! `google.rpc.RetryInfo`. Clients branch on the reason, never on the text.
 
+use crate::kinematics::CalibrationError;
+use crate::session::open::OpenError;
 use crate::storage::StorageError;
+use std::time::Duration;
 use tonic::{Code, Status};
+use tonic_types::{ErrorDetails, StatusExt};
+
+/// The `ErrorInfo.domain` of every gaitq error.
+pub const ERROR_DOMAIN: &str = "gaitq.v1";
+
+/// Machine-readable causes, sent as `ErrorInfo.reason`.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Reason {
+    /// A request field is malformed (see the `BadRequest` detail).
+    InvalidField,
+    /// The stream's messages are out of order: no `start` first, a second
+    /// `start`, or a message that carries nothing.
+    StreamProtocol,
+    PatientNotFound,
+    CalibrationNotFound,
+    SessionNotFound,
+    /// The patient has no calibration yet.
+    NoCalibration,
+    /// The resumed session is still open (the server may not have seen the
+    /// previous stream end yet: retry shortly).
+    SessionStillOpen,
+    /// The resumed session has completed: it cannot take more frames.
+    SessionCompleted,
+    /// The calibration window does not allow a calibration (a sensor moved,
+    /// a sensor missing, a vertical forward axis).
+    CalibrationRefused,
+    /// A batch or a calibration holds more frames than allowed.
+    TooManyFrames,
+    /// The server is shutting down: retry on another instance or later.
+    ShuttingDown,
+    /// The database failed; the server log has the details.
+    StorageFailure,
+}
+
+impl Reason {
+    pub const fn as_str(self) -> &'static str {
+        match self {
+            Reason::InvalidField => "INVALID_FIELD",
+            Reason::StreamProtocol => "STREAM_PROTOCOL",
+            Reason::PatientNotFound => "PATIENT_NOT_FOUND",
+            Reason::CalibrationNotFound => "CALIBRATION_NOT_FOUND",
+            Reason::SessionNotFound => "SESSION_NOT_FOUND",
+            Reason::NoCalibration => "NO_CALIBRATION",
+            Reason::SessionStillOpen => "SESSION_STILL_OPEN",
+            Reason::SessionCompleted => "SESSION_COMPLETED",
+            Reason::CalibrationRefused => "CALIBRATION_REFUSED",
+            Reason::TooManyFrames => "TOO_MANY_FRAMES",
+            Reason::ShuttingDown => "SHUTTING_DOWN",
+            Reason::StorageFailure => "STORAGE_FAILURE",
+        }
+    }
+}
+
+/// How long a client should wait before retrying a retryable error.
+const RETRY_AFTER: Duration = Duration::from_secs(1);
 
 #[derive(Debug, thiserror::Error)]
 pub enum ServiceError {
+    /// A client error: `code` with `reason`, and the field at fault (empty
+    /// when no single field is).
     #[error("{field}: {message}")]
-    InvalidArgument { field: String, message: String },
-    #[error("{field}: {message}")]
-    NotFound { field: String, message: String },
-    #[error("{field}: {message}")]
-    FailedPrecondition { field: String, message: String },
-    #[error("{field}: {message}")]
-    ResourceExhausted { field: String, message: String },
-    #[error("{0}")]
-    Unavailable(String),
+    Refused {
+        code: Code,
+        reason: Reason,
+        field: String,
+        message: String,
+    },
+    #[error("{message}")]
+    Unavailable { reason: Reason, message: String },
     #[error(transparent)]
     Storage(#[from] StorageError),
 }
 
 impl ServiceError {
+    fn refused(
+        code: Code,
+        reason: Reason,
+        field: impl Into<String>,
+        message: impl Into<String>,
+    ) -> Self {
+        ServiceError::Refused {
+            code,
+            reason,
+            field: field.into(),
+            message: message.into(),
+        }
+    }
+
+    /// A malformed field.
     pub fn invalid(field: impl Into<String>, message: impl Into<String>) -> Self {
-        ServiceError::InvalidArgument {
-            field: field.into(),
+        Self::refused(Code::InvalidArgument, Reason::InvalidField, field, message)
+    }
+
+    /// Messages of a stream out of order.
+    pub fn protocol(field: impl Into<String>, message: impl Into<String>) -> Self {
+        Self::refused(
+            Code::InvalidArgument,
+            Reason::StreamProtocol,
+            field,
+            message,
+        )
+    }
+
+    pub fn not_found(reason: Reason, field: impl Into<String>, message: impl Into<String>) -> Self {
+        Self::refused(Code::NotFound, reason, field, message)
+    }
+
+    pub fn precondition(
+        reason: Reason,
+        field: impl Into<String>,
+        message: impl Into<String>,
+    ) -> Self {
+        Self::refused(Code::FailedPrecondition, reason, field, message)
+    }
+
+    pub fn too_many_frames(message: impl Into<String>) -> Self {
+        Self::refused(
+            Code::ResourceExhausted,
+            Reason::TooManyFrames,
+            "frames",
+            message,
+        )
+    }
+
+    pub fn shutting_down(message: impl Into<String>) -> Self {
+        ServiceError::Unavailable {
+            reason: Reason::ShuttingDown,
             message: message.into(),
         }
     }
 
-    pub fn not_found(field: impl Into<String>, message: impl Into<String>) -> Self {
-        ServiceError::NotFound {
-            field: field.into(),
-            message: message.into(),
+    /// An error of opening a session; its fields are prefixed (`start.`
+    /// in a stream).
+    pub fn from_open(e: OpenError, prefix: &str) -> Self {
+        let field = |f: &str| format!("{prefix}{f}");
+        let message = e.to_string();
+        // The message without its leading "field: ".
+        let text = message
+            .split_once(": ")
+            .map_or(message.as_str(), |(_, m)| m)
+            .to_owned();
+        match e {
+            OpenError::Invalid { field: f, message } => Self::invalid(field(f), message),
+            OpenError::UnknownPatient(_) => {
+                Self::not_found(Reason::PatientNotFound, field("patient_id"), text)
+            }
+            OpenError::UnknownCalibration { .. } => {
+                Self::not_found(Reason::CalibrationNotFound, field("calibration_id"), text)
+            }
+            OpenError::NoCalibration(_) => {
+                Self::precondition(Reason::NoCalibration, field("calibration_id"), text)
+            }
+            OpenError::UnknownSession { .. } => {
+                Self::not_found(Reason::SessionNotFound, field("resume_session_id"), text)
+            }
+            OpenError::CalibrationMismatch { .. } => Self::invalid(field("calibration_id"), text),
+            OpenError::NotResumable { status, .. } => Self::precondition(
+                match status {
+                    crate::session::SessionStatus::Completed => Reason::SessionCompleted,
+                    _ => Reason::SessionStillOpen,
+                },
+                field("resume_session_id"),
+                text,
+            ),
+            OpenError::Storage(e) => ServiceError::Storage(e),
         }
     }
 
-    pub fn precondition(field: impl Into<String>, message: impl Into<String>) -> Self {
-        ServiceError::FailedPrecondition {
-            field: field.into(),
-            message: message.into(),
+    /// A calibration that could not be computed from its window.
+    pub fn from_calibration(e: CalibrationError) -> Self {
+        let message = e.to_string();
+        match e {
+            CalibrationError::EmptyWindow => {
+                Self::invalid("frames", "no usable frames: send the still N-pose window")
+            }
+            CalibrationError::NoSamples { segment }
+            | CalibrationError::SensorMoved { segment, .. } => Self::precondition(
+                Reason::CalibrationRefused,
+                format!("frames.{segment}"),
+                message,
+            ),
+            CalibrationError::ForwardAxisVertical { .. } => Self::precondition(
+                Reason::CalibrationRefused,
+                "start.pelvis_forward_axis",
+                message,
+            ),
+            CalibrationError::InvalidOption { field, reason } => {
+                Self::invalid(format!("start.{field}"), reason)
+            }
         }
     }
 }
 
 impl From<ServiceError> for Status {
     fn from(e: ServiceError) -> Status {
-        let code = match &e {
-            ServiceError::InvalidArgument { .. } => Code::InvalidArgument,
-            ServiceError::NotFound { .. } => Code::NotFound,
-            ServiceError::FailedPrecondition { .. } => Code::FailedPrecondition,
-            ServiceError::ResourceExhausted { .. } => Code::ResourceExhausted,
-            ServiceError::Unavailable(_) => Code::Unavailable,
+        match e {
+            ServiceError::Refused {
+                code,
+                reason,
+                field,
+                message,
+            } => {
+                let text = if field.is_empty() {
+                    message.clone()
+                } else {
+                    format!("{field}: {message}")
+                };
+                let mut details = info(reason);
+                if code == Code::InvalidArgument && !field.is_empty() {
+                    details.add_bad_request_violation(field, message);
+                }
+                Status::with_error_details(code, text, details)
+            }
+            ServiceError::Unavailable { reason, message } => {
+                let mut details = info(reason);
+                details.set_retry_info(Some(RETRY_AFTER));
+                Status::with_error_details(Code::Unavailable, message, details)
+            }
             ServiceError::Storage(inner) => {
                 // The cause chain goes to the log, not to the client.
-                tracing::error!(error = %inner, source = ?std::error::Error::source(inner), "storage failure");
-                return Status::internal("internal storage error; the server log has the details");
+                tracing::error!(error = %inner, source = ?std::error::Error::source(&inner), "storage failure");
+                Status::with_error_details(
+                    Code::Internal,
+                    "internal storage error; the server log has the details",
+                    info(Reason::StorageFailure),
+                )
             }
+        }
+    }
+}
+
+fn info(reason: Reason) -> ErrorDetails {
+    ErrorDetails::with_error_info(
+        reason.as_str(),
+        ERROR_DOMAIN,
+        std::collections::HashMap::new(),
+    )
+}
+
+/// The reason a status from a gaitq server carries, if any.
+pub fn reason_of(status: &Status) -> Option<String> {
+    status
+        .get_details_error_info()
+        .filter(|i| i.domain == ERROR_DOMAIN)
+        .map(|i| i.reason)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_field_error_names_its_field_and_reason() {
+        let s: Status = ServiceError::invalid("start.label", "too long").into();
+        assert_eq!(s.code(), Code::InvalidArgument);
+        assert_eq!(s.message(), "start.label: too long");
+        assert_eq!(reason_of(&s).as_deref(), Some("INVALID_FIELD"));
+        let v = s.get_details_bad_request().unwrap().field_violations;
+        assert_eq!(v.len(), 1);
+        assert_eq!(v[0].field, "start.label");
+        assert_eq!(v[0].description, "too long");
+    }
+
+    #[test]
+    fn unavailable_carries_a_retry_hint() {
+        let s: Status = ServiceError::shutting_down("bye").into();
+        assert_eq!(s.code(), Code::Unavailable);
+        assert_eq!(reason_of(&s).as_deref(), Some("SHUTTING_DOWN"));
+        assert_eq!(
+            s.get_details_retry_info().unwrap().retry_delay,
+            Some(RETRY_AFTER)
+        );
+    }
+
+    #[test]
+    fn resuming_an_open_session_is_a_retryable_reason() {
+        let e = OpenError::NotResumable {
+            session_id: "s1".into(),
+            status: crate::session::SessionStatus::Open,
         };
-        Status::new(code, e.to_string())
+        let s: Status = ServiceError::from_open(e, "start.").into();
+        assert_eq!(s.code(), Code::FailedPrecondition);
+        assert_eq!(reason_of(&s).as_deref(), Some("SESSION_STILL_OPEN"));
+        assert_eq!(
+            s.message(),
+            "start.resume_session_id: session `s1` is open; only an interrupted session can be resumed"
+        );
     }
 }

@@ -1,8 +1,13 @@
-//! The gRPC layer: the only code that knows the protobuf types. It turns
-//! wire messages into domain values (`convert`), runs the stream rules
-//! (`service`), maps every error to a status in one place (`error`), and
-//! assembles the server with health, reflection and graceful shutdown
-//! (`server`).
+//! The gRPC layer: the only code that knows the protobuf types and tonic.
+//!
+//! Server side: `server` assembles the service with health, reflection and
+//! the shutdown sequence (`lifecycle`); `service` is the table of RPCs, each
+//! handled in its family's file (`calibrate`, `align`, `joint_angles`,
+//! `queries`) after `inbound` has read the stream's protocol; `convert`
+//! turns wire messages into domain values and back, and `error` maps every
+//! error to a status with a machine-readable reason. Client side: `client`
+//! (the gateway and the read calls), `load` (the load generator) and
+//! `requests` (the wire requests both build).
 
 pub mod pb {
     #![allow(clippy::all)]
@@ -12,12 +17,31 @@ pub mod pb {
     pub const FILE_DESCRIPTOR_SET: &[u8] = tonic::include_file_descriptor_set!("gaitq_descriptor");
 }
 
+mod align;
+mod calibrate;
+pub mod client;
 pub mod codec;
-pub(crate) mod convert;
+mod convert;
 mod error;
+mod inbound;
+mod joint_angles;
+mod lifecycle;
+pub mod load;
+mod queries;
+pub mod requests;
 mod server;
 mod service;
-mod session_stream;
 
-pub use error::ServiceError;
+pub use error::{ERROR_DOMAIN, Reason, ServiceError, reason_of};
 pub use server::{ServeError, ServerConfig, serve};
+pub use service::Tenant;
+
+/// The largest message either side decodes (a long stored session's
+/// angles, a calibration window).
+pub const MAX_MESSAGE_BYTES: usize = 64 * 1024 * 1024;
+
+/// HTTP/2 flow-control windows of the server and the load generator:
+/// larger than the defaults, so many small messages sharing a connection
+/// need fewer WINDOW_UPDATE frames.
+pub const CONNECTION_WINDOW_BYTES: u32 = 8 * 1024 * 1024;
+pub const STREAM_WINDOW_BYTES: u32 = 1024 * 1024;

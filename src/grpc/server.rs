@@ -7,14 +7,14 @@
 //! its session as `interrupted`; when the last one has saved, the server
 //! stops and `serve` returns.
 
+use super::lifecycle::Lifecycle;
 use super::pb::{self, gait_service_server::GaitServiceServer};
 use super::service::GaitServiceImpl;
+use super::{CONNECTION_WINDOW_BYTES, MAX_MESSAGE_BYTES, STREAM_WINDOW_BYTES};
 use crate::storage::Store;
 use std::future::Future;
-use std::sync::Arc;
 use std::time::Duration;
 use tokio::net::TcpListener;
-use tokio::sync::watch;
 use tracing::info;
 
 /// Limits and timings of the service.
@@ -49,40 +49,6 @@ pub enum ServeError {
     Reflection(#[from] tonic_reflection::server::Error),
 }
 
-/// What the streams see of the server's life: whether it is draining,
-/// the signal to stop now, and a count of open streams.
-#[derive(Clone, Debug)]
-pub struct Lifecycle {
-    draining: watch::Receiver<bool>,
-    stop: watch::Receiver<bool>,
-    open: Arc<watch::Sender<usize>>,
-}
-
-/// Counts one open stream until dropped.
-#[derive(Debug)]
-pub struct StreamGuard(Arc<watch::Sender<usize>>);
-
-impl Drop for StreamGuard {
-    fn drop(&mut self) {
-        self.0.send_modify(|n| *n -= 1);
-    }
-}
-
-impl Lifecycle {
-    pub fn is_draining(&self) -> bool {
-        *self.draining.borrow()
-    }
-
-    pub fn stop_signal(&self) -> watch::Receiver<bool> {
-        self.stop.clone()
-    }
-
-    pub fn track(&self) -> StreamGuard {
-        self.open.send_modify(|n| *n += 1);
-        StreamGuard(self.open.clone())
-    }
-}
-
 /// Serves on `listener` until `shutdown` resolves, then shuts down as the
 /// module doc says. The store must be migrated.
 pub async fn serve(
@@ -91,14 +57,7 @@ pub async fn serve(
     config: ServerConfig,
     shutdown: impl Future<Output = ()> + Send + 'static,
 ) -> Result<(), ServeError> {
-    let (draining_tx, draining) = watch::channel(false);
-    let (stop_tx, stop) = watch::channel(false);
-    let open = Arc::new(watch::channel(0usize).0);
-    let lifecycle = Lifecycle {
-        draining,
-        stop,
-        open: open.clone(),
-    };
+    let (lifecycle, control) = Lifecycle::new();
     let drain = config.drain;
 
     let (health, health_service) = tonic_health::server::health_reporter();
@@ -110,7 +69,7 @@ pub async fn serve(
         .register_encoded_file_descriptor_set(tonic_health::pb::FILE_DESCRIPTOR_SET)
         .build_v1()?;
     let service = GaitServiceServer::new(GaitServiceImpl::new(store, config, lifecycle))
-        .max_decoding_message_size(64 * 1024 * 1024);
+        .max_decoding_message_size(MAX_MESSAGE_BYTES);
 
     let local = listener.local_addr().ok();
     info!(address = ?local, "gaitq serving");
@@ -123,8 +82,8 @@ pub async fn serve(
         health
             .set_service_status("", tonic_health::ServingStatus::NotServing)
             .await;
-        let _ = draining_tx.send(true);
-        let mut count = open.subscribe();
+        control.start_draining();
+        let mut count = control.open_streams();
         if tokio::time::timeout(drain, count.wait_for(|n| *n == 0))
             .await
             .is_err()
@@ -134,16 +93,14 @@ pub async fn serve(
                 "drain period over: interrupting open streams"
             );
         }
-        let _ = stop_tx.send(true);
+        control.stop_streams();
         let _ = count.wait_for(|n| *n == 0).await;
         info!("every stream closed and saved");
     };
     tonic::transport::Server::builder()
         .max_concurrent_streams(Some(4096))
-        // Larger flow-control windows: fewer WINDOW_UPDATE frames when many
-        // small messages share a connection.
-        .initial_connection_window_size(Some(8 * 1024 * 1024))
-        .initial_stream_window_size(Some(1024 * 1024))
+        .initial_connection_window_size(Some(CONNECTION_WINDOW_BYTES))
+        .initial_stream_window_size(Some(STREAM_WINDOW_BYTES))
         .add_service(health_service)
         .add_service(reflection)
         .add_service(service)

@@ -160,8 +160,11 @@ pub fn detect_events(times: &[f64], omega: &[Option<f64>]) -> SideEvents {
     events
 }
 
-/// Mean and standard deviation.
-fn mean_sd(x: &[f64]) -> (f64, f64) {
+/// Mean and standard deviation; `None` for no values.
+fn mean_sd(x: &[f64]) -> Option<(f64, f64)> {
+    if x.is_empty() {
+        return None;
+    }
     let n = x.len() as f64;
     let m = x.iter().sum::<f64>() / n;
     let v = if x.len() > 1 {
@@ -169,7 +172,7 @@ fn mean_sd(x: &[f64]) -> (f64, f64) {
     } else {
         0.0
     };
-    (m, v.sqrt())
+    Some((m, v.sqrt()))
 }
 
 /// One side's stride figures and cycle curves.
@@ -181,8 +184,9 @@ pub struct SideGait {
     pub stride_time_mean_s: f64,
     /// Coefficient of variation of stride time, percent.
     pub stride_time_cv_pct: f64,
-    /// Stance as a fraction of the stride.
-    pub stance_fraction: f64,
+    /// Stance as a fraction of the stride; `None` when no stride had a
+    /// toe-off inside it.
+    pub stance_fraction: Option<f64>,
     /// Per joint of this side (hip, knee, ankle) and angle: mean and SD
     /// over strides at 0, 1, …, 100 % of the cycle.
     pub cycle_mean: [[[f64; 101]; 3]; 3],
@@ -221,7 +225,7 @@ pub fn side_gait(
         return None;
     }
     let durations: Vec<f64> = strides.iter().map(|(a, b)| b - a).collect();
-    let (mean, sd) = mean_sd(&durations);
+    let (mean, sd) = mean_sd(&durations)?;
     let stance: Vec<f64> = strides
         .iter()
         .filter_map(|&(a, b)| {
@@ -255,7 +259,8 @@ pub fn side_gait(
             }
             for p in 0..101 {
                 let at: Vec<f64> = curves.iter().map(|c| c[p]).collect();
-                let (m, s) = mean_sd(&at);
+                // `curves` is not empty, so neither is `at`.
+                let (m, s) = mean_sd(&at).unwrap_or_default();
                 cycle_mean[jk][k][p] = m;
                 cycle_sd[jk][k][p] = s;
             }
@@ -266,11 +271,7 @@ pub fn side_gait(
         strides: strides.len(),
         stride_time_mean_s: mean,
         stride_time_cv_pct: 100.0 * sd / mean,
-        stance_fraction: if stance.is_empty() {
-            f64::NAN
-        } else {
-            mean_sd(&stance).0
-        },
+        stance_fraction: mean_sd(&stance).map(|(m, _)| m),
         cycle_mean,
         cycle_sd,
         events,
@@ -346,7 +347,8 @@ pub struct SideFigures {
     pub strides: usize,
     pub stride_time_mean_s: f64,
     pub stride_time_cv_pct: f64,
-    pub stance_fraction: f64,
+    /// `None` when no stride had a toe-off inside it.
+    pub stance_fraction: Option<f64>,
     pub events: SideEvents,
 }
 

@@ -109,7 +109,7 @@ impl Solver {
     /// let pelvis = b0 * elementary(Axis::Y, std::f64::consts::FRAC_PI_2);
     /// let mut frame = SensorFrame { orientations: [Some(b0); 7] };
     /// frame.orientations[Segment::Pelvis.index()] = Some(pelvis);
-    /// let cal = Calibration::n_pose(&[frame], &CalibrationOptions::default()).unwrap();
+    /// let cal = Calibration::compute(&[frame], &CalibrationOptions::default()).unwrap();
     /// let solver = Solver::new(&cal);
     /// // Bend the right knee 30°: the shank turns −30° about the thigh's Z.
     /// let mut moved = frame;

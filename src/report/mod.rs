@@ -2,12 +2,13 @@
 //! curves left against right with SD bands, range of motion, gait figures,
 //! calibration quality. Builds a string; the caller writes it.
 
+pub mod session;
 pub mod svg;
 
-use crate::formats::angles_csv::AngleSeries;
 use crate::kinematics::gait::GaitAnalysis;
 use crate::kinematics::stats::AngleStats;
 use crate::kinematics::{AngleKind, Calibration, Joint, JointKind, SEGMENTS, Side};
+use crate::model::AngleSeries;
 use std::fmt::Write;
 use svg::{Line, chart, thin};
 
@@ -161,7 +162,10 @@ impl Report<'_> {
                 fig(
                     h,
                     &format!("{side} stance"),
-                    format!("{:.0} %", 100.0 * s.stance_fraction),
+                    s.stance_fraction
+                        .map_or("no toe-off found".to_owned(), |f| {
+                            format!("{:.0} %", 100.0 * f)
+                        }),
                 );
             }
         } else if let Some((joint, n)) = self.repetitions {

@@ -111,7 +111,7 @@ pub fn run(opt: &GoniometerOptions) -> Result<GoniometerResult, CalibrationError
         let window: Vec<SensorFrame> = (0..cal_frames)
             .map(|_| frame(read(still, &mounts, &mut rng)))
             .collect();
-        let cal = Calibration::n_pose(&window, &CalibrationOptions::default())?;
+        let cal = Calibration::compute(&window, &CalibrationOptions::default())?;
         let solver = Solver::new(&cal);
 
         for g1 in STEPS_DEG {

@@ -14,13 +14,13 @@ mod rng;
 pub use motion::{Motion, Pose};
 pub use rng::Rng;
 
-use crate::formats::Recording;
-use crate::formats::angles_csv::AngleSeries;
 use crate::kinematics::rotation::elementary;
 use crate::kinematics::solver::joint_rotation;
 use crate::kinematics::{
     Axis, FrameAngles, Joint, Quat, SEGMENTS, Segment, SensorFrame, calibration,
 };
+use crate::model::AngleSeries;
+use crate::model::Recording;
 use std::f64::consts::FRAC_PI_2;
 
 /// What to simulate.
@@ -182,7 +182,7 @@ mod tests {
                 ..SimOptions::default()
             });
             let window = &sim.recording.frames[..sim.recording.window(0.0, 2.0).end];
-            let cal = Calibration::n_pose(window, &CalibrationOptions::default()).unwrap();
+            let cal = Calibration::compute(window, &CalibrationOptions::default()).unwrap();
             let solver = Solver::new(&cal);
             for (f, truth) in sim.recording.frames.iter().zip(&sim.truth.frames) {
                 let got = solver.joint_angles(f);

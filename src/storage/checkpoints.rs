@@ -9,7 +9,8 @@
 //! Each session learns how its own checkpoint went; a failed one gives its
 //! frames back, so nothing accepted is lost.
 
-use super::{Backend, SessionRecord, StorageError, Store, StoredFrame};
+use super::{Backend, StorageError, Store, StoredFrame};
+use crate::session::SessionRecord;
 use std::sync::Arc;
 use std::time::Duration;
 use tokio::sync::{Semaphore, mpsc, oneshot};
@@ -22,6 +23,8 @@ const MAX_PER_TRANSACTION: usize = 256;
 pub type CheckpointResult = Result<(), (StorageError, Vec<StoredFrame>)>;
 
 struct Job {
+    /// The session's tenant: one round may hold several.
+    tenant: String,
     record: SessionRecord,
     frames: Vec<StoredFrame>,
     /// A stream is waiting on it (a flood has filled its buffer): the round
@@ -80,12 +83,14 @@ impl CheckpointWriter {
     /// of its round.
     pub fn submit(
         &self,
+        store: &Store,
         record: SessionRecord,
         frames: Vec<StoredFrame>,
         urgent: bool,
     ) -> PendingCheckpoint {
         let (done, result) = oneshot::channel();
         if let Err(mpsc::error::SendError(job)) = self.jobs.send(Job {
+            tenant: store.tenant().to_owned(),
             record,
             frames,
             urgent,
@@ -142,9 +147,9 @@ async fn write_rounds(store: Store, mut rx: mpsc::UnboundedReceiver<Job>, linger
 
 /// Saves one round and tells each checkpoint how it went.
 async fn write_round(store: &Store, round: Vec<Job>) {
-    let items: Vec<(&SessionRecord, &[StoredFrame])> = round
+    let items: Vec<(&str, &SessionRecord, &[StoredFrame])> = round
         .iter()
-        .map(|j| (&j.record, j.frames.as_slice()))
+        .map(|j| (j.tenant.as_str(), &j.record, j.frames.as_slice()))
         .collect();
     let saved = store.save_sessions_with_frames(&items).await;
     drop(items);

@@ -2,7 +2,9 @@
 //! stamp, 18 angles and the two shanks' `q_GB` (for gait events), little
 //! endian, `NaN` where a joint or sensor was missing. 128 bytes a frame.
 
+use super::{Result, StorageError, Store};
 use crate::kinematics::{FrameAngles, Quat, Segment};
+use sqlx::Row;
 
 pub const FRAME_BYTES: usize = 8 + 8 + 18 * 4 + 2 * 4 * 4;
 
@@ -86,6 +88,57 @@ impl StoredFrame {
                 })
                 .collect(),
         )
+    }
+}
+
+impl Store {
+    /// Every stored frame of a session, in `seq` order.
+    pub async fn load_frames(&self, session_id: &str) -> Result<Vec<StoredFrame>> {
+        self.load_frames_tail(session_id, usize::MAX).await
+    }
+
+    /// The last whole chunks of a session holding at least `at_least`
+    /// frames (all of them if fewer), in `seq` order.
+    pub async fn load_frames_tail(
+        &self,
+        session_id: &str,
+        at_least: usize,
+    ) -> Result<Vec<StoredFrame>> {
+        let counts = sqlx::query(
+            "SELECT first_seq, frame_count FROM session_frames WHERE tenant_id = $1 AND session_id = $2 ORDER BY first_seq DESC",
+        )
+        .bind(&self.tenant)
+        .bind(session_id)
+        .fetch_all(&self.pool)
+        .await?;
+        let (mut from, mut total) = (i64::MIN, 0usize);
+        for r in &counts {
+            if total >= at_least {
+                break;
+            }
+            from = r.try_get(0)?;
+            total += r.try_get::<i64, _>(1)?.max(0) as usize;
+        }
+        let rows = sqlx::query(
+            "SELECT data FROM session_frames WHERE tenant_id = $1 AND session_id = $2 AND first_seq >= $3 ORDER BY first_seq",
+        )
+        .bind(&self.tenant)
+        .bind(session_id)
+        .bind(from)
+        .fetch_all(&self.pool)
+        .await?;
+        let mut out = Vec::with_capacity(total);
+        for r in rows {
+            let data: Vec<u8> = r.try_get(0)?;
+            out.extend(
+                StoredFrame::decode_all(&data).ok_or_else(|| StorageError::Corrupt {
+                    what: "session frames",
+                    id: session_id.to_owned(),
+                    reason: format!("{} bytes is not a whole number of frames", data.len()),
+                })?,
+            );
+        }
+        Ok(out)
     }
 }
 

@@ -22,46 +22,6 @@ pub struct StoredCalibration {
     pub calibration: Calibration,
 }
 
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
-pub enum SessionStatus {
-    Open,
-    Completed,
-    Interrupted,
-}
-
-impl SessionStatus {
-    pub const fn as_str(self) -> &'static str {
-        match self {
-            SessionStatus::Open => "open",
-            SessionStatus::Completed => "completed",
-            SessionStatus::Interrupted => "interrupted",
-        }
-    }
-
-    pub fn parse(s: &str) -> Option<SessionStatus> {
-        [
-            SessionStatus::Open,
-            SessionStatus::Completed,
-            SessionStatus::Interrupted,
-        ]
-        .into_iter()
-        .find(|x| x.as_str() == s)
-    }
-}
-
-/// A session as stored.
-#[derive(Clone, Debug)]
-pub struct SessionRecord {
-    pub session_id: String,
-    pub patient_id: String,
-    pub calibration_id: String,
-    pub label: String,
-    pub status: SessionStatus,
-    pub started_at_us: i64,
-    pub ended_at_us: Option<i64>,
-    pub state: SessionState,
-}
-
 #[derive(Serialize, Deserialize)]
 pub(super) struct CalibrationBody {
     method: String,
@@ -178,7 +138,7 @@ impl FiguresBody {
             strides: s.strides,
             stride_time_mean_s: s.stride_time_mean_s,
             stride_time_cv_pct: s.stride_time_cv_pct,
-            stance_fraction: s.stance_fraction.is_finite().then_some(s.stance_fraction),
+            stance_fraction: s.stance_fraction,
             initial_contacts_s: s.events.initial_contacts.clone(),
             toe_offs_s: s.events.toe_offs.clone(),
             mid_swings_s: s.events.mid_swings.clone(),
@@ -206,7 +166,7 @@ impl FiguresBody {
             strides: s.strides,
             stride_time_mean_s: s.stride_time_mean_s,
             stride_time_cv_pct: s.stride_time_cv_pct,
-            stance_fraction: s.stance_fraction.unwrap_or(f64::NAN),
+            stance_fraction: s.stance_fraction,
             events: SideEvents {
                 initial_contacts: s.initial_contacts_s,
                 toe_offs: s.toe_offs_s,

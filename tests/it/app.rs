@@ -2,9 +2,9 @@
 //! (in-memory SQLite, or a new PostgreSQL database when
 //! GAITQ_TEST_DATABASE_URL is set), and a typed client.
 
-use gaitq::formats::Recording;
 use gaitq::grpc::pb::gait_service_client::GaitServiceClient;
-use gaitq::grpc::{self, ServeError, ServerConfig, pb};
+use gaitq::grpc::{self, ServeError, ServerConfig, pb, requests};
+use gaitq::model::Recording;
 use gaitq::storage::{DatabaseUrl, Store};
 use std::io::Write;
 use std::sync::Once;
@@ -12,11 +12,7 @@ use tokio::sync::oneshot;
 use tokio::task::JoinHandle;
 use tonic::transport::Channel;
 
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
-pub enum Backend {
-    Sqlite,
-    Postgres,
-}
+pub use gaitq::storage::Backend;
 
 pub struct TestApp {
     pub addr: std::net::SocketAddr,
@@ -191,29 +187,20 @@ macro_rules! both_backends {
 
 /// Frames `range` of a recording as wire frames (`seq` = index + 1).
 pub fn imu_frames(rec: &Recording, range: std::ops::Range<usize>) -> Vec<pb::ImuFrame> {
-    range.map(|i| gaitq::client::wire_frame(rec, i)).collect()
+    requests::recording_frames(rec, range)
 }
 
 pub fn fixture(name: &str) -> Recording {
     gaitq::formats::read_recording(&crate::support::data(name)).unwrap()
 }
 
+/// An N-pose calibration stream for `patient` in messages of `batch` frames.
 pub fn calibrate_requests(
     patient: &str,
     frames: Vec<pb::ImuFrame>,
     batch: usize,
 ) -> Vec<pb::CalibrateRequest> {
-    use pb::calibrate_request::Msg;
-    let mut v = vec![pb::CalibrateRequest {
-        msg: Some(Msg::Start(pb::CalibrationStart {
-            patient_id: patient.into(),
-            ..Default::default()
-        })),
-    }];
-    v.extend(frames.chunks(batch).map(|c| pb::CalibrateRequest {
-        msg: Some(Msg::Frames(pb::FrameBatch { frames: c.to_vec() })),
-    }));
-    v
+    requests::calibrate_requests(requests::calibration_start(patient, ""), &frames, batch)
 }
 
 /// Calibrates `patient` on the fixture's first two seconds.
@@ -231,21 +218,11 @@ pub async fn calibrate_on(app: &TestApp, patient: &str, rec: &Recording) -> pb::
 }
 
 pub fn session_start(patient: &str) -> pb::JointAnglesRequest {
-    pb::JointAnglesRequest {
-        msg: Some(pb::joint_angles_request::Msg::Start(pb::SessionStart {
-            patient_id: patient.into(),
-            label: "10 m walk".into(),
-            ..Default::default()
-        })),
-    }
+    requests::session_start(patient, "10 m walk", None)
 }
 
 pub fn frames_request(frames: Vec<pb::ImuFrame>) -> pb::JointAnglesRequest {
-    pb::JointAnglesRequest {
-        msg: Some(pb::joint_angles_request::Msg::Frames(pb::FrameBatch {
-            frames,
-        })),
-    }
+    requests::session_frames(frames)
 }
 
 /// Waits (bounded) until `f` holds; for state that another task writes.

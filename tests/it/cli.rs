@@ -1,8 +1,9 @@
 //! The `gaitq` binary on the shared fixtures (copied into tests/data).
 
 use crate::support::data;
-use gaitq::formats::{angles_csv::AngleSeries, read_angles};
+use gaitq::formats::read_angles;
 use gaitq::kinematics::{AngleKind, Joint};
+use gaitq::model::AngleSeries;
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
 
@@ -225,10 +226,10 @@ fn serve_keeps_its_data_in_gaitq_db_and_stops_cleanly_on_sigterm() {
         dir.join("gaitq.db").exists(),
         "./gaitq.db is the default database"
     );
-    // SQLite's worker threads run at background priority (gaitq::priority).
+    // SQLite's worker threads run at background priority (gaitq::sys::priority).
     #[cfg(target_os = "linux")]
     {
-        use gaitq::priority::{nice_of, threads_named};
+        use gaitq::sys::priority::{nice_of, threads_named};
         let pid = child.0.id();
         let workers: Vec<Option<i32>> = threads_named(pid, gaitq::storage::SQLITE_WORKER_THREAD)
             .into_iter()

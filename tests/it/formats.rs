@@ -2,9 +2,10 @@
 //! the real Xsens MTw trial.
 
 use crate::support::{data, solve};
-use gaitq::formats::{self, Recording, mot, mvnx, sto, xsens};
+use gaitq::analysis::{Window, solve_recording};
+use gaitq::formats::{self, mot, mvnx, sto, xsens};
 use gaitq::kinematics::{AngleKind, CalibrationOptions, Joint, JointKind, Side};
-use gaitq::pipeline::{Window, solve_recording};
+use gaitq::model::Recording;
 use gaitq::sim::{SimOptions, simulate};
 
 fn tmpdir(name: &str) -> std::path::PathBuf {

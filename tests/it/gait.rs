@@ -2,9 +2,9 @@
 //! motion model itself (not from the sensors).
 
 use crate::support::solve;
+use gaitq::analysis::Window;
 use gaitq::kinematics::gait::{analyze, repetitions};
 use gaitq::kinematics::{Calibration, CalibrationOptions, JointKind, Segment, Side, Solver};
-use gaitq::pipeline::Window;
 use gaitq::sim::{Motion, SimOptions, simulate};
 
 /// The model's true events for one leg, from the motion model alone (no
@@ -65,7 +65,7 @@ fn events_within_one_frame_and_cadence_within_one_percent() {
         ..SimOptions::default()
     });
     let rec = &sim.recording;
-    let cal = Calibration::n_pose(
+    let cal = Calibration::compute(
         &rec.frames[Window::FirstSeconds(2.0).frames(rec)],
         &CalibrationOptions::default(),
     )
@@ -121,10 +121,10 @@ fn events_within_one_frame_and_cadence_within_one_percent() {
             })
             .collect();
         let truth = stance.iter().sum::<f64>() / stance.len() as f64;
+        let stance_fraction = side.stance_fraction.expect("toe-offs in every stride");
         assert!(
-            (side.stance_fraction - truth).abs() < 0.02,
-            "{} vs {truth}",
-            side.stance_fraction
+            (stance_fraction - truth).abs() < 0.02,
+            "{stance_fraction} vs {truth}"
         );
     }
     let cadence = 120.0 / Motion::GAIT_STRIDE_S;

@@ -2,9 +2,9 @@
 //! the direction the subject faces, the side (mirrored), the sign of q.
 
 use crate::support::{max_series_diff, solve};
-use gaitq::formats::Recording;
 use gaitq::kinematics::rotation::elementary;
 use gaitq::kinematics::{Axis, Joint, Quat, Segment};
+use gaitq::model::Recording;
 use gaitq::sim::{Motion, Rng, SimOptions, mirror, simulate};
 
 const EXACT: f64 = 1e-8;
@@ -193,7 +193,7 @@ fn a_declared_reference_pose_makes_the_calibration_angles_come_out_as_declared()
     let declared = ReferencePose {
         joints: held.joints,
     };
-    let with = Calibration::n_pose(
+    let with = Calibration::compute(
         &window,
         &CalibrationOptions {
             reference_pose: declared,
@@ -201,7 +201,7 @@ fn a_declared_reference_pose_makes_the_calibration_angles_come_out_as_declared()
         },
     )
     .unwrap();
-    let without = Calibration::n_pose(&window, &CalibrationOptions::default()).unwrap();
+    let without = Calibration::compute(&window, &CalibrationOptions::default()).unwrap();
     let at_cal = Solver::new(&with).joint_angles(&window[0]);
     for j in 0..6 {
         let (a, b) = (at_cal.joints[j].unwrap(), held.joints[j]);

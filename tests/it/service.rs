@@ -3,11 +3,11 @@
 
 use crate::app::*;
 use crate::both_backends;
+use gaitq::analysis::{Window, solve_recording};
 use gaitq::grpc::ServerConfig;
 use gaitq::grpc::pb::{self, joint_angles_response::Msg as Out};
 use gaitq::kinematics::{CalibrationOptions, Joint};
-use gaitq::pipeline::{Window, solve_recording};
-use gaitq::storage::SessionStatus;
+use gaitq::session::SessionStatus;
 use std::time::Duration;
 use tokio::sync::mpsc;
 use tokio_stream::StreamExt;

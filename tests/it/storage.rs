@@ -5,7 +5,8 @@
 use crate::app::{Backend, calibrate_on, fixture, spawn_app};
 use crate::both_backends;
 use gaitq::kinematics::FrameAngles;
-use gaitq::storage::{CheckpointWriter, SessionRecord, SessionStatus, Store, StoredFrame};
+use gaitq::session::{SessionRecord, SessionStatus};
+use gaitq::storage::{CheckpointWriter, Store, StoredFrame};
 use std::time::Duration;
 
 fn frames(seqs: std::ops::RangeInclusive<u64>) -> Vec<StoredFrame> {
@@ -51,8 +52,8 @@ async fn checkpoints_are_saved_together_or_not_at_all(b: Backend) {
 
     a.state.accepted = 10;
     b2.state.accepted = 5;
-    let pa = writer.submit(a.clone(), frames(1..=10), false);
-    let pb = writer.submit(b2.clone(), frames(1..=5), false);
+    let pa = writer.submit(&store, a.clone(), frames(1..=10), false);
+    let pb = writer.submit(&store, b2.clone(), frames(1..=5), false);
     assert!(pa.result().await.is_ok());
     assert!(pb.result().await.is_ok());
     assert_eq!(stored(&store, "s-a").await, (frames(1..=10), 10));
@@ -64,8 +65,8 @@ async fn checkpoints_are_saved_together_or_not_at_all(b: Backend) {
     a.state.accepted = 20;
     let mut ghost = a.clone();
     ghost.session_id = "s-ghost".into();
-    let pa = writer.submit(a.clone(), frames(11..=20), false);
-    let pg = writer.submit(ghost, frames(1..=3), false);
+    let pa = writer.submit(&store, a.clone(), frames(11..=20), false);
+    let pg = writer.submit(&store, ghost, frames(1..=3), false);
     let (ea, back_a) = pa.result().await.unwrap_err();
     let (_, back_g) = pg.result().await.unwrap_err();
     assert_eq!(back_a, frames(11..=20));
@@ -78,7 +79,7 @@ async fn checkpoints_are_saved_together_or_not_at_all(b: Backend) {
     assert_eq!(stored(&store, "s-a").await, (frames(1..=10), 10));
 
     // The writer goes on after a failed round.
-    let pa = writer.submit(a.clone(), back_a, true);
+    let pa = writer.submit(&store, a.clone(), back_a, true);
     assert!(pa.result().await.is_ok());
     assert_eq!(stored(&store, "s-a").await, (frames(1..=20), 20));
 
@@ -89,8 +90,8 @@ async fn checkpoints_are_saved_together_or_not_at_all(b: Backend) {
     let writer = CheckpointWriter::spawn(store.clone(), Duration::from_secs(600));
     a.state.accepted = 25;
     b2.state.accepted = 6;
-    let pb = writer.submit(b2.clone(), frames(6..=6), false);
-    let pa = writer.submit(a.clone(), frames(21..=25), true);
+    let pb = writer.submit(&store, b2.clone(), frames(6..=6), false);
+    let pa = writer.submit(&store, a.clone(), frames(21..=25), true);
     let both = async { (pa.result().await.is_ok(), pb.result().await.is_ok()) };
     let done = tokio::time::timeout(Duration::from_secs(60), both).await;
     assert_eq!(done, Ok((true, true)), "the round waited for its linger");

@@ -1,9 +1,9 @@
 //! Helpers shared by the integration tests.
 
-use gaitq::formats::Recording;
-use gaitq::formats::angles_csv::AngleSeries;
+use gaitq::analysis::{Window, solve_recording};
 use gaitq::kinematics::{CalibrationOptions, FrameAngles};
-use gaitq::pipeline::{Window, solve_recording};
+use gaitq::model::AngleSeries;
+use gaitq::model::Recording;
 use std::path::PathBuf;
 
 pub fn data(path: &str) -> PathBuf {

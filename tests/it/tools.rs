@@ -2,8 +2,8 @@
 //! and the demo.
 
 use crate::app::*;
-use gaitq::client::{ReplayOptions, replay};
-use gaitq::storage::SessionStatus;
+use gaitq::grpc::client::{ReplayOptions, replay};
+use gaitq::session::SessionStatus;
 use std::process::Command;
 use std::sync::Arc;
 use std::sync::atomic::{AtomicU64, Ordering};
@@ -137,7 +137,7 @@ async fn replay_survives_a_cut_connection_with_every_frame_once(b: Backend) {
     let outcome = task.await.unwrap().expect("replay");
     assert!(outcome.reconnects >= 2, "{}", outcome.reconnects);
     let s = outcome.summary.unwrap();
-    assert_eq!(s.status, gaitq::grpc::pb::SessionStatus::Completed as i32);
+    assert_eq!(s.status, Some(SessionStatus::Completed));
     assert_eq!(
         (s.frames_accepted, s.frames_rejected),
         (720, 0),

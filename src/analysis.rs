@@ -1,9 +1,9 @@
 //! The offline pipeline shared by the CLI tools: calibrate a recording on
 //! its still window, then solve every frame.
 
-use crate::formats::Recording;
-use crate::formats::angles_csv::AngleSeries;
 use crate::kinematics::{Calibration, CalibrationError, CalibrationOptions, Solver};
+use crate::model::AngleSeries;
+use crate::model::Recording;
 use std::ops::Range;
 
 /// Where the still calibration window is.
@@ -35,7 +35,7 @@ pub fn solve_recording(
     options: &CalibrationOptions,
 ) -> Result<(Calibration, AngleSeries), CalibrationError> {
     let range = window.frames(rec);
-    let calibration = Calibration::n_pose(&rec.frames[range], options)?;
+    let calibration = Calibration::compute(&rec.frames[range], options)?;
     let solver = Solver::new(&calibration);
     let mut frames = Vec::with_capacity(rec.len());
     solver.joint_angles_batch(&rec.frames, &mut frames);

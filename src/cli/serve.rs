@@ -1,9 +1,10 @@
-//! `serve` and `migrate`.
+//! `gaitq serve` and `gaitq migrate`.
 
-use crate::grpc::{ServerConfig, serve as run_server};
-use crate::storage::{DatabaseUrl, Store};
+use super::args::DatabaseArgs;
 use anyhow::{Context, Result};
 use clap::{Args, ValueEnum};
+use gaitq::grpc::{ServerConfig, serve as run_server};
+use gaitq::storage::{DatabaseUrl, Store};
 use std::net::SocketAddr;
 use std::time::Duration;
 
@@ -11,17 +12,6 @@ use std::time::Duration;
 pub enum LogFormat {
     Text,
     Json,
-}
-
-#[derive(Debug, Args)]
-pub struct DatabaseArgs {
-    /// sqlite://PATH, sqlite::memory: or postgres://USER@HOST:PORT/DB.
-    #[arg(
-        long = "database",
-        env = "GAITQ_DATABASE_URL",
-        default_value = "sqlite://gaitq.db"
-    )]
-    pub database: DatabaseUrl,
 }
 
 #[derive(Debug, Args)]
@@ -57,24 +47,8 @@ pub fn init_logging(format: LogFormat) {
     };
 }
 
-/// The async runtime: one thread when the process may use one core only
-/// (pinned with taskset, say), where the work-stealing scheduler would
-/// cost without helping, and whose blocking pool (session figures) then
-/// runs at background priority; otherwise one worker per core.
-pub fn runtime() -> Result<tokio::runtime::Runtime> {
-    let cores = std::thread::available_parallelism().map_or(1, usize::from);
-    let mut builder = if cores == 1 {
-        let mut b = tokio::runtime::Builder::new_current_thread();
-        // On a current-thread runtime only the blocking pool's threads start.
-        b.on_thread_start(crate::priority::lower_current_thread);
-        b
-    } else {
-        tokio::runtime::Builder::new_multi_thread()
-    };
-    builder
-        .enable_all()
-        .build()
-        .context("starting the async runtime")
+fn runtime() -> Result<tokio::runtime::Runtime> {
+    gaitq::sys::runtime().context("starting the async runtime")
 }
 
 pub async fn open_store(url: &DatabaseUrl) -> Result<Store> {

@@ -1,12 +1,15 @@
-//! The reference edge gateway: streams a recording to a gaitq server,
-//! calibrating first, and survives transient failures by reconnecting with
-//! backoff and resuming the session from the last acknowledged `seq`, so
-//! that the server ends with every frame exactly once.
+//! The reference edge gateway and the read calls of a client: streams a
+//! recording to a gaitq server, calibrating first, and survives transient
+//! failures by reconnecting with backoff and resuming the session from the
+//! last acknowledged `seq`, so that the server ends with every frame
+//! exactly once. Its results are this module's own types, not wire types.
 
-use crate::formats::Recording;
-use crate::grpc::pb::{
-    self, gait_service_client::GaitServiceClient, joint_angles_response::Msg as Out,
-};
+use super::error::{Reason, reason_of};
+use super::pb::{self, gait_service_client::GaitServiceClient, joint_angles_response::Msg as Out};
+use super::{MAX_MESSAGE_BYTES, convert, requests};
+use crate::kinematics::gait::SideEvents;
+use crate::model::{AngleSeries, Recording};
+use crate::session::SessionStatus;
 use std::time::Duration;
 use tokio::sync::mpsc;
 use tokio_stream::StreamExt;
@@ -42,21 +45,90 @@ pub enum ReplayError {
     GaveUp(u32),
 }
 
+/// A calibration as the server stored it.
+#[derive(Clone, Debug, PartialEq)]
+pub struct CalibrationInfo {
+    pub calibration_id: String,
+    pub patient_id: String,
+    pub version: u32,
+    /// `N_POSE`, …
+    pub method: String,
+    pub heading_deg: f64,
+    pub window_frames: u32,
+    pub pelvis_forward_axis: String,
+    pub created_at: String,
+    /// Per sensor: segment, stillness in degrees, samples.
+    pub sensors: Vec<(String, f64, usize)>,
+    pub warnings: Vec<String>,
+}
+
+/// One angle's figures over a session.
+#[derive(Clone, Debug, PartialEq)]
+pub struct AngleRange {
+    pub angle: String,
+    pub min: f64,
+    pub max: f64,
+    pub mean: f64,
+    pub range_of_motion: f64,
+}
+
+/// One side's gait figures of a session.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct SideGaitInfo {
+    pub strides: u32,
+    pub stride_time_mean_s: f64,
+    pub stride_time_cv_pct: f64,
+    pub stance_fraction: Option<f64>,
+    pub events: SideEvents,
+}
+
+#[derive(Clone, Debug, PartialEq)]
+pub struct GaitInfo {
+    pub cadence_steps_per_min: f64,
+    /// Left, right.
+    pub sides: [SideGaitInfo; 2],
+}
+
+/// A session's summary as the server keeps it.
+#[derive(Clone, Debug, PartialEq)]
+pub struct SessionInfo {
+    pub session_id: String,
+    pub patient_id: String,
+    pub calibration_id: String,
+    pub label: String,
+    /// `None` if the server sent a status this client does not know.
+    pub status: Option<SessionStatus>,
+    pub frames_accepted: u64,
+    pub frames_rejected: u64,
+    pub frames_duplicate: u64,
+    pub duration_s: f64,
+    pub angles: Vec<AngleRange>,
+    pub gait: Option<GaitInfo>,
+    /// The angle counted and the count, for a session that is not walking.
+    pub repetitions: Option<(String, u32)>,
+}
+
+/// A frame the server refused, and why.
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub struct Rejected {
+    pub seq: u64,
+    pub reason: String,
+}
+
 /// What a replay produced.
 #[derive(Debug, Default)]
 pub struct ReplayOutcome {
-    pub calibration: Option<pb::Calibration>,
-    pub summary: Option<pb::SessionSummary>,
-    /// The angle frames received (a frame accepted just before a cut whose
+    pub calibration: Option<CalibrationInfo>,
+    pub summary: Option<SessionInfo>,
+    /// Angle frames received (a frame accepted just before a cut whose
     /// answer was lost is counted by the server but not here).
-    pub frames: Vec<pb::AngleFrame>,
-    pub rejected: Vec<pb::RejectedFrame>,
+    pub frames_answered: u64,
+    pub rejected: Vec<Rejected>,
     pub reconnects: u32,
 }
 
-pub use crate::grpc::convert::{angle_series, imu_frame as wire_frame};
-
-async fn connect(server: &str) -> Result<GaitServiceClient<Channel>, ReplayError> {
+/// A channel to `server` with the settings every gaitq client uses.
+pub async fn connect(server: &str) -> Result<GaitServiceClient<Channel>, ReplayError> {
     let channel = Channel::from_shared(server.to_owned())
         .map_err(|e| tonic::Status::invalid_argument(format!("server: {e}")))?
         .connect_timeout(Duration::from_secs(5))
@@ -66,13 +138,14 @@ async fn connect(server: &str) -> Result<GaitServiceClient<Channel>, ReplayError
             server: server.to_owned(),
             source,
         })?;
-    Ok(GaitServiceClient::new(channel).max_decoding_message_size(64 * 1024 * 1024))
+    Ok(GaitServiceClient::new(channel).max_decoding_message_size(MAX_MESSAGE_BYTES))
 }
 
+/// Whether a failed stream is worth another try.
 fn transient(s: &tonic::Status, resuming: bool) -> bool {
     matches!(s.code(), Code::Unavailable | Code::Cancelled | Code::Unknown | Code::Aborted | Code::DeadlineExceeded)
         // Right after a cut the server may not have seen the session end yet.
-        || (resuming && s.code() == Code::FailedPrecondition && s.message().contains("is open"))
+        || (resuming && reason_of(s).as_deref() == Some(Reason::SessionStillOpen.as_str()))
 }
 
 /// Streams `rec`; `progress` is told the number of acknowledged frames.
@@ -84,29 +157,16 @@ pub async fn replay(
     let mut out = ReplayOutcome::default();
     let mut client = connect(&opt.server).await?;
     if let Some(range) = opt.calibration_frames.clone() {
-        let mut reqs = vec![pb::CalibrateRequest {
-            msg: Some(pb::calibrate_request::Msg::Start(pb::CalibrationStart {
-                patient_id: opt.patient_id.clone(),
-                method: pb::CalibrationMethod::NPose as i32,
-                pelvis_forward_axis: opt.pelvis_forward_axis.clone(),
-                ..Default::default()
-            })),
-        }];
-        let frames: Vec<pb::ImuFrame> = range.map(|i| wire_frame(rec, i)).collect();
-        reqs.extend(
-            frames
-                .chunks(opt.batch.max(1))
-                .map(|c| pb::CalibrateRequest {
-                    msg: Some(pb::calibrate_request::Msg::Frames(pb::FrameBatch {
-                        frames: c.to_vec(),
-                    })),
-                }),
-        );
+        let start = requests::calibration_start(&opt.patient_id, &opt.pelvis_forward_axis);
+        let frames = requests::recording_frames(rec, range);
+        let reqs = requests::calibrate_requests(start, &frames, opt.batch);
         out.calibration = client
             .calibrate(tokio_stream::iter(reqs))
             .await?
             .into_inner()
-            .calibration;
+            .calibration
+            .as_ref()
+            .map(convert::calibration_info);
     }
 
     let total = rec.len();
@@ -127,7 +187,7 @@ pub async fn replay(
         .await
         {
             Ok(summary) => {
-                out.summary = Some(summary);
+                out.summary = Some(convert::session_info(&summary));
                 return Ok(out);
             }
             Err((e, new_acked, sid)) => {
@@ -177,15 +237,13 @@ async fn stream_once(
     progress: &mut (impl FnMut(u64) + Send),
 ) -> Result<pb::SessionSummary, StreamFailure> {
     let (tx, rx) = mpsc::channel(8);
-    let start = pb::JointAnglesRequest {
-        msg: Some(pb::joint_angles_request::Msg::Start(pb::SessionStart {
-            patient_id: opt.patient_id.clone(),
-            label: opt.label.clone(),
-            resume_session_id: session.clone(),
-            ..Default::default()
-        })),
-    };
-    let _ = tx.send(start).await;
+    let _ = tx
+        .send(requests::session_start(
+            &opt.patient_id,
+            &opt.label,
+            session.clone(),
+        ))
+        .await;
     let mut responses = match client.compute_joint_angles(ReceiverStream::new(rx)).await {
         Ok(r) => r.into_inner(),
         Err(e) => return Err((e.into(), from, session)),
@@ -198,7 +256,7 @@ async fn stream_once(
         .collect();
     let frames: Vec<Vec<pb::ImuFrame>> = spans
         .iter()
-        .map(|&(s, e)| (s..e).map(|i| wire_frame(rec, i)).collect())
+        .map(|&(s, e)| requests::recording_frames(rec, s..e))
         .collect();
     let ends: Vec<usize> = spans.iter().map(|&(_, e)| e).collect();
     let sender = tokio::spawn(async move {
@@ -212,12 +270,7 @@ async fn stream_once(
                 )
                 .await;
             }
-            let msg = pb::JointAnglesRequest {
-                msg: Some(pb::joint_angles_request::Msg::Frames(pb::FrameBatch {
-                    frames: b,
-                })),
-            };
-            if tx.send(msg).await.is_err() {
+            if tx.send(requests::session_frames(b)).await.is_err() {
                 return;
             }
         }
@@ -236,8 +289,12 @@ async fn stream_once(
                 if let Some(end) = pending.next() {
                     acked = end;
                 }
-                out.frames.extend(b.frames);
-                out.rejected.extend(b.rejected);
+                out.frames_answered += b.frames.len() as u64;
+                out.rejected
+                    .extend(b.rejected.into_iter().map(|r| Rejected {
+                        seq: r.seq,
+                        reason: r.reason,
+                    }));
                 progress(acked as u64);
             }
             Some(Ok(pb::JointAnglesResponse {
@@ -259,24 +316,22 @@ async fn stream_once(
 }
 
 /// The stored summary of a session.
-pub async fn fetch_session(
-    server: &str,
-    session_id: &str,
-) -> Result<pb::SessionSummary, ReplayError> {
+pub async fn fetch_session(server: &str, session_id: &str) -> Result<SessionInfo, ReplayError> {
     let mut client = connect(server).await?;
-    Ok(client
+    let s = client
         .get_session(pb::GetSessionRequest {
             session_id: session_id.to_owned(),
         })
         .await?
-        .into_inner())
+        .into_inner();
+    Ok(convert::session_info(&s))
 }
 
-/// Every stored angle frame of a session.
+/// Every stored angle frame of a session, as an angle series.
 pub async fn fetch_session_angles(
     server: &str,
     session_id: &str,
-) -> Result<Vec<pb::AngleFrame>, ReplayError> {
+) -> Result<AngleSeries, ReplayError> {
     let mut client = connect(server).await?;
     let mut stream = client
         .get_session_angles(pb::GetSessionAnglesRequest {
@@ -284,23 +339,82 @@ pub async fn fetch_session_angles(
         })
         .await?
         .into_inner();
-    let mut out = Vec::new();
+    let mut frames = Vec::new();
     while let Some(b) = stream.next().await {
-        out.extend(b?.frames);
+        frames.extend(b?.frames);
     }
-    Ok(out)
+    Ok(convert::angle_series(&frames))
 }
 
 /// A stored calibration.
 pub async fn fetch_calibration(
     server: &str,
     calibration_id: &str,
-) -> Result<pb::Calibration, ReplayError> {
+) -> Result<CalibrationInfo, ReplayError> {
     let mut client = connect(server).await?;
-    Ok(client
+    let c = client
         .get_calibration(pb::GetCalibrationRequest {
             calibration_id: calibration_id.to_owned(),
         })
         .await?
-        .into_inner())
+        .into_inner();
+    Ok(convert::calibration_info(&c))
+}
+
+/// A stored session with everything its report shows: the summary, the
+/// stored frames and the calibration, fetched from `server`.
+pub async fn stored_session(
+    server: &str,
+    session_id: &str,
+) -> Result<crate::report::session::StoredSession, ReplayError> {
+    let s = fetch_session(server, session_id).await?;
+    let angles = fetch_session_angles(server, session_id).await?;
+    let cal = fetch_calibration(server, &s.calibration_id).await?;
+    let calibration = crate::report::CalibrationView {
+        headline: format!(
+            "{} version {} · {} on {} frames · heading {:.1}° · pelvis forward axis {} · created {}",
+            cal.calibration_id,
+            cal.version,
+            cal.method,
+            cal.window_frames,
+            cal.heading_deg,
+            cal.pelvis_forward_axis,
+            cal.created_at
+        ),
+        sensors: cal.sensors,
+        warnings: cal.warnings,
+    };
+    Ok(crate::report::session::StoredSession {
+        status: status_name(s.status).to_owned(),
+        origin: server.to_owned(),
+        events: s
+            .gait
+            .as_ref()
+            .map(|g| [g.sides[0].events.clone(), g.sides[1].events.clone()]),
+        repetitions: s.repetitions.as_ref().and_then(|(angle, count)| {
+            let joint: crate::kinematics::Joint =
+                angle.trim_end_matches("_flexion").parse().ok()?;
+            Some((joint, *count as usize))
+        }),
+        session_id: s.session_id,
+        label: s.label,
+        patient_id: s.patient_id,
+        calibration_id: s.calibration_id,
+        frames_accepted: s.frames_accepted,
+        frames_rejected: s.frames_rejected,
+        frames_duplicate: s.frames_duplicate,
+        duration_s: s.duration_s,
+        angles,
+        calibration,
+    })
+}
+
+/// A status as the wire spells it: `COMPLETED`, …; `?` for none.
+pub fn status_name(status: Option<SessionStatus>) -> &'static str {
+    match status {
+        Some(SessionStatus::Open) => "OPEN",
+        Some(SessionStatus::Completed) => "COMPLETED",
+        Some(SessionStatus::Interrupted) => "INTERRUPTED",
+        None => "?",
+    }
 }

@@ -7,18 +7,18 @@
 //! with `q_GB(cal) = B0` in the N-pose, or `B0 ⊗` the declared joint
 //! rotations along the chain when the patient holds another reference pose.
 
+mod n_pose;
+
 use super::Quat;
-use super::mean::markley_mean;
 use super::rotation::{Axis, elementary};
-use super::skeleton::{Joint, SEGMENTS, Segment};
+use super::skeleton::{Joint, Segment};
 use super::solver::{SensorFrame, joint_rotation};
 use nalgebra::{Unit, Vector3};
 use std::f64::consts::FRAC_PI_2;
 use std::fmt;
 use std::str::FromStr;
 
-/// How a calibration was obtained. Only the seed's static N-pose exists
-/// today; functional calibrations will be further variants.
+/// How a calibration was obtained; [`Calibration::compute`] dispatches on it.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, Default)]
 pub enum CalibrationMethod {
     #[default]
@@ -238,128 +238,26 @@ pub enum CalibrationError {
     InvalidOption { field: &'static str, reason: String },
 }
 
-/// The forward axis must be at least this far from vertical.
-const MIN_FORWARD_FROM_VERTICAL_DEG: f64 = 20.0;
-/// Past this tilt from horizontal the heading is still defined, but worth a warning.
-const WARN_FORWARD_TILT_DEG: f64 = 30.0;
-
 impl Calibration {
-    /// Calibrates on a still window. Frames may lack sensors; each sensor
-    /// needs at least one sample.
+    /// Calibrates with `options.method` on `frames`: the one entry point
+    /// for every method. Frames may lack sensors; each sensor needs at
+    /// least one sample.
     ///
     /// ```
     /// use gaitq::kinematics::{Calibration, CalibrationOptions, SensorFrame, Quat};
     /// // Every sensor reads identity: the pelvis +z (forward) points along
     /// // global +Z (up), which cannot define a heading.
     /// let frame = SensorFrame { orientations: [Some(Quat::identity()); 7] };
-    /// let err = Calibration::n_pose(&[frame], &CalibrationOptions::default()).unwrap_err();
+    /// let err = Calibration::compute(&[frame], &CalibrationOptions::default()).unwrap_err();
     /// assert!(err.to_string().contains("cannot define a heading"));
     /// ```
-    pub fn n_pose(
-        window: &[SensorFrame],
+    pub fn compute(
+        frames: &[SensorFrame],
         options: &CalibrationOptions,
     ) -> Result<Calibration, CalibrationError> {
-        let limit = options.stillness_limit_deg;
-        if !(limit.is_finite() && limit > 0.0) {
-            return Err(CalibrationError::InvalidOption {
-                field: "stillness_limit_deg",
-                reason: format!("must be a positive number of degrees, got {limit}"),
-            });
+        match options.method {
+            CalibrationMethod::NPose => n_pose::n_pose(frames, options),
         }
-        if let Some((j, a)) = options
-            .reference_pose
-            .joints
-            .iter()
-            .enumerate()
-            .flat_map(|(j, row)| row.iter().map(move |a| (j, *a)))
-            .find(|(_, a)| !(a.is_finite() && a.abs() <= 180.0))
-        {
-            return Err(CalibrationError::InvalidOption {
-                field: "reference_pose",
-                reason: format!(
-                    "{} angle {a} is not a finite angle within ±180°",
-                    Joint::ALL[j]
-                ),
-            });
-        }
-        if window.is_empty() {
-            return Err(CalibrationError::EmptyWindow);
-        }
-
-        let mut warnings = Vec::new();
-        let mut means = [Quat::identity(); 7];
-        let mut quality = [SensorQuality {
-            stillness_deg: 0.0,
-            samples: 0,
-        }; 7];
-        for seg in SEGMENTS {
-            let samples = window.iter().filter_map(|f| f.orientations[seg.index()]);
-            let m = markley_mean(samples).ok_or(CalibrationError::NoSamples { segment: seg })?;
-            if m.max_deviation_deg > limit {
-                return Err(CalibrationError::SensorMoved {
-                    segment: seg,
-                    angle_deg: m.max_deviation_deg,
-                    limit_deg: limit,
-                });
-            }
-            if m.max_deviation_deg > 0.5 * limit {
-                warnings.push(format!(
-                    "{seg} moved {:.2}° during calibration (limit {limit}°)",
-                    m.max_deviation_deg
-                ));
-            }
-            if m.samples < window.len() {
-                warnings.push(format!(
-                    "{seg} is missing in {} of {} calibration frames",
-                    window.len() - m.samples,
-                    window.len()
-                ));
-            }
-            means[seg.index()] = m.mean;
-            quality[seg.index()] = SensorQuality {
-                stillness_deg: m.max_deviation_deg,
-                samples: m.samples,
-            };
-        }
-        if window.len() < 10 {
-            warnings.push(format!(
-                "only {} frames in the calibration window; a second or more is advised",
-                window.len()
-            ));
-        }
-
-        let axis = options.pelvis_forward_axis;
-        let forward_g = means[Segment::Pelvis.index()] * axis.vector();
-        let from_vertical_deg = forward_g.z.clamp(-1.0, 1.0).acos().to_degrees();
-        let from_vertical_deg = from_vertical_deg.min(180.0 - from_vertical_deg);
-        if from_vertical_deg < MIN_FORWARD_FROM_VERTICAL_DEG {
-            return Err(CalibrationError::ForwardAxisVertical {
-                axis,
-                from_vertical_deg,
-            });
-        }
-        if 90.0 - from_vertical_deg > WARN_FORWARD_TILT_DEG {
-            warnings.push(format!(
-                "the pelvis forward axis {axis} is tilted {:.1}° from horizontal; check the declared axis",
-                90.0 - from_vertical_deg
-            ));
-        }
-        let heading = forward_g.y.atan2(forward_g.x);
-        let b0 = body_frame(heading);
-        let offsets = options.reference_pose.segment_offsets();
-        let sensor_to_segment =
-            SEGMENTS.map(|s| means[s.index()].conjugate() * b0 * offsets[s.index()]);
-
-        Ok(Calibration {
-            method: options.method,
-            pelvis_forward_axis: axis,
-            reference_pose: options.reference_pose,
-            heading_rad: heading,
-            sensor_to_segment,
-            quality,
-            window_frames: window.len(),
-            warnings,
-        })
     }
 }
 

@@ -1,0 +1,80 @@
+//! Argument groups that several commands share, and the file writer they use.
+
+use anyhow::{Context, Result, bail};
+use clap::Args;
+use gaitq::analysis::Window;
+use gaitq::kinematics::{CalibrationOptions, ForwardAxis};
+use gaitq::storage::DatabaseUrl;
+use std::fs::File;
+use std::io::{BufWriter, Write};
+use std::path::Path;
+
+/// Calibration settings shared by every command that calibrates.
+#[derive(Debug, Args)]
+pub struct CalibrationArgs {
+    /// Calibrate on the first S seconds of the recording (the still N-pose).
+    #[arg(long, value_name = "S", default_value_t = 2.0, conflicts_with_all = ["npose_from", "npose_to"])]
+    pub npose_seconds: f64,
+    /// Start of the still window, seconds of recording time (with --npose-to).
+    #[arg(long, value_name = "T0", requires = "npose_to")]
+    pub npose_from: Option<f64>,
+    /// End of the still window (exclusive).
+    #[arg(long, value_name = "T1", requires = "npose_from")]
+    pub npose_to: Option<f64>,
+    /// The pelvis sensor's axis that points forward: `+z`, `-x`, … or `x,y,z`.
+    #[arg(
+        long,
+        value_name = "AXIS",
+        default_value = "+z",
+        allow_hyphen_values = true
+    )]
+    pub pelvis_forward_axis: ForwardAxis,
+    /// The largest angle a sensor may move during calibration, degrees.
+    #[arg(long, value_name = "DEG", default_value_t = CalibrationOptions::DEFAULT_STILLNESS_LIMIT_DEG)]
+    pub stillness_limit_deg: f64,
+}
+
+impl CalibrationArgs {
+    pub fn window(&self) -> Result<Window> {
+        match (self.npose_from, self.npose_to) {
+            (Some(a), Some(b)) if b > a => Ok(Window::Between(a, b)),
+            (Some(a), Some(b)) => bail!("--npose-to ({b}) must be after --npose-from ({a})"),
+            _ if self.npose_seconds > 0.0 => Ok(Window::FirstSeconds(self.npose_seconds)),
+            _ => bail!(
+                "--npose-seconds must be positive, got {}",
+                self.npose_seconds
+            ),
+        }
+    }
+
+    pub fn options(&self) -> CalibrationOptions {
+        CalibrationOptions {
+            pelvis_forward_axis: self.pelvis_forward_axis,
+            stillness_limit_deg: self.stillness_limit_deg,
+            ..CalibrationOptions::default()
+        }
+    }
+}
+
+#[derive(Debug, Args)]
+pub struct DatabaseArgs {
+    /// sqlite://PATH, sqlite::memory: or postgres://USER@HOST:PORT/DB.
+    #[arg(
+        long = "database",
+        env = "GAITQ_DATABASE_URL",
+        default_value = "sqlite://gaitq.db"
+    )]
+    pub database: DatabaseUrl,
+}
+
+/// Writes a file through a buffered writer, naming it in any error.
+pub fn write_file(
+    path: &Path,
+    f: impl FnOnce(&mut BufWriter<File>) -> std::io::Result<()>,
+) -> Result<()> {
+    let file = File::create(path).with_context(|| format!("creating {}", path.display()))?;
+    let mut w = BufWriter::new(file);
+    f(&mut w)
+        .and_then(|_| w.flush())
+        .with_context(|| format!("writing {}", path.display()))
+}

@@ -1,0 +1,77 @@
+//! `gaitq simulate`: a synthetic recording and its ground-truth angles.
+
+use super::args::write_file;
+use anyhow::{Result, bail};
+use clap::Args;
+use gaitq::formats::{angles_csv, recording_csv};
+use gaitq::sim::{Motion, SimOptions, simulate as run_simulation};
+use std::path::PathBuf;
+
+#[derive(Debug, Args)]
+pub struct SimulateArgs {
+    /// gait, sit-to-stand or step-up.
+    #[arg(long, default_value = "gait")]
+    pub motion: Motion,
+    /// Total length, seconds (the N-pose included).
+    #[arg(long, default_value_t = 12.0)]
+    pub duration: f64,
+    /// Sample rate, Hz.
+    #[arg(long, default_value_t = 60.0)]
+    pub rate: f64,
+    /// The still N-pose at the start, seconds.
+    #[arg(long, default_value_t = 2.0)]
+    pub npose_seconds: f64,
+    /// Mount the sensors level and lateral instead of at random rotations.
+    #[arg(long)]
+    pub aligned_mounts: bool,
+    /// Orientation noise per sensor: standard deviation per axis, degrees.
+    #[arg(long, default_value_t = 0.0)]
+    pub noise_deg: f64,
+    /// Heading error of the pelvis sensor's forward axis, degrees.
+    #[arg(long, default_value_t = 0.0, allow_hyphen_values = true)]
+    pub forward_axis_error_deg: f64,
+    /// The subject's heading at the start, degrees.
+    #[arg(long, default_value_t = 30.0, allow_hyphen_values = true)]
+    pub heading_deg: f64,
+    /// Turn rate after the N-pose, degrees per second.
+    #[arg(long, default_value_t = 0.0, allow_hyphen_values = true)]
+    pub turn_deg_per_s: f64,
+    #[arg(long, default_value_t = 1)]
+    pub seed: u64,
+    /// The recording to write.
+    #[arg(short, long)]
+    pub output: PathBuf,
+    /// The ground-truth angles to write.
+    #[arg(long)]
+    pub truth: PathBuf,
+}
+
+pub fn simulate(a: SimulateArgs) -> Result<()> {
+    if !(a.duration > 0.0 && a.rate > 0.0 && a.npose_seconds >= 0.0 && a.noise_deg >= 0.0) {
+        bail!(
+            "--duration and --rate must be positive, --npose-seconds and --noise-deg not negative"
+        );
+    }
+    let sim = run_simulation(&SimOptions {
+        motion: a.motion,
+        duration_s: a.duration,
+        rate_hz: a.rate,
+        npose_s: a.npose_seconds,
+        random_mounts: !a.aligned_mounts,
+        noise_deg: a.noise_deg,
+        forward_axis_error_deg: a.forward_axis_error_deg,
+        heading_deg: a.heading_deg,
+        turn_deg_per_s: a.turn_deg_per_s,
+        seed: a.seed,
+    });
+    write_file(&a.output, |w| recording_csv::write(w, &sim.recording))?;
+    write_file(&a.truth, |w| angles_csv::write(w, &sim.truth))?;
+    eprintln!(
+        "wrote {} frames of {} to {} and the truth to {}",
+        sim.recording.len(),
+        a.motion,
+        a.output.display(),
+        a.truth.display()
+    );
+    Ok(())
+}

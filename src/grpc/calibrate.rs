@@ -1,0 +1,132 @@
+//! `Calibrate`: a `start` with the method and its options, then the
+//! calibration window's frames; the calibration is computed when the client
+//! half-closes, stored as the patient's next version, and returned.
+
+use super::convert;
+use super::error::ServiceError;
+use super::inbound::{Batches, first_start};
+use super::lifecycle::SHUTDOWN_MESSAGE;
+use super::pb;
+use super::service::GaitServiceImpl;
+use crate::kinematics::{Calibration, CalibrationMethod, CalibrationOptions, ForwardAxis};
+use crate::session::open::validate_patient_id;
+use crate::session::{Admission, FrameGate, RawFrame};
+use tonic::{Request, Response, Status, Streaming};
+use tracing::info;
+
+#[tracing::instrument(skip_all, fields(rpc = "Calibrate", patient_id = tracing::field::Empty, calibration_id = tracing::field::Empty))]
+pub(super) async fn calibrate(
+    svc: &GaitServiceImpl,
+    request: Request<Streaming<pb::CalibrateRequest>>,
+) -> Result<Response<pb::CalibrateResponse>, Status> {
+    let _guard = svc.lifecycle.admit()?;
+    let store = svc.store_for(&request);
+    let mut inbound = request.into_inner();
+    let start = first_start(&mut inbound).await?;
+    validate_patient_id(&start.patient_id)
+        .map_err(|m| ServiceError::invalid("start.patient_id", m))?;
+    tracing::Span::current().record("patient_id", start.patient_id.as_str());
+    let options = calibration_options(&start)?;
+
+    let mut gate = FrameGate::default();
+    let mut frames = Vec::new();
+    let (mut rejected, mut first_rejection) = (0u64, None);
+    let mut batches = Batches::new(svc.config.max_batch_frames);
+    let stopped = svc.lifecycle.stopped();
+    tokio::pin!(stopped);
+    loop {
+        let msg = tokio::select! {
+            biased;
+            _ = &mut stopped => return Err(ServiceError::shutting_down(SHUTDOWN_MESSAGE).into()),
+            m = inbound.message() => m?,
+        };
+        let Some(msg) = msg else { break };
+        let batch = batches.next(msg)?;
+        if frames.len() + batch.frames.len() > svc.config.max_calibration_frames {
+            return Err(ServiceError::too_many_frames(format!(
+                "more than {} frames in one calibration: send only the still window",
+                svc.config.max_calibration_frames
+            ))
+            .into());
+        }
+        for f in &batch.frames {
+            match gate.admit(&RawFrame::from(f)) {
+                Admission::Accept(frame) => frames.push(frame),
+                Admission::Duplicate => {}
+                Admission::Reject(reason) => {
+                    rejected += 1;
+                    first_rejection.get_or_insert(format!("seq {}: {reason}", f.seq));
+                }
+            }
+        }
+    }
+    let mut calibration =
+        Calibration::compute(&frames, &options).map_err(ServiceError::from_calibration)?;
+    if let Some(first) = first_rejection {
+        calibration.warnings.push(format!(
+            "{rejected} frames were rejected and left out (first: {first})"
+        ));
+    }
+    let stored = store
+        .insert_calibration(
+            &start.patient_id,
+            calibration,
+            options.stillness_limit_deg,
+            rejected,
+        )
+        .await
+        .map_err(ServiceError::from)?;
+    tracing::Span::current().record("calibration_id", stored.calibration_id.as_str());
+    info!(
+        version = stored.version,
+        frames = frames.len(),
+        rejected,
+        "calibration stored"
+    );
+    Ok(Response::new(pb::CalibrateResponse {
+        calibration: Some(convert::calibration(&stored)),
+    }))
+}
+
+/// The options a `CalibrationStart` asks for; unset fields take defaults.
+fn calibration_options(start: &pb::CalibrationStart) -> Result<CalibrationOptions, ServiceError> {
+    let method = match pb::CalibrationMethod::try_from(start.method) {
+        Ok(pb::CalibrationMethod::Unspecified | pb::CalibrationMethod::NPose) => {
+            CalibrationMethod::NPose
+        }
+        Err(_) => {
+            return Err(ServiceError::invalid(
+                "start.method",
+                format!("unknown calibration method {}", start.method),
+            ));
+        }
+    };
+    let pelvis_forward_axis = match start.pelvis_forward_axis.trim() {
+        "" => ForwardAxis::plus_z(),
+        s => s
+            .parse()
+            .map_err(|e: crate::kinematics::calibration::BadForwardAxis| {
+                ServiceError::invalid("start.pelvis_forward_axis", e.to_string())
+            })?,
+    };
+    let stillness_limit_deg = match start.stillness_limit_deg {
+        0.0 => CalibrationOptions::DEFAULT_STILLNESS_LIMIT_DEG,
+        x if x.is_finite() && x > 0.0 => x,
+        x => {
+            return Err(ServiceError::invalid(
+                "start.stillness_limit_deg",
+                format!("must be a positive number of degrees, got {x}"),
+            ));
+        }
+    };
+    let reference_pose = match &start.reference_pose {
+        Some(p) => convert::reference_pose(p)?,
+        None => Default::default(),
+    };
+    Ok(CalibrationOptions {
+        method,
+        pelvis_forward_axis,
+        stillness_limit_deg,
+        reference_pose,
+    })
+}

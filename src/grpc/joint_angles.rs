@@ -1,0 +1,215 @@
+//! `ComputeJointAngles`: the response stream is driven by the transport
+//! itself. Each time hyper asks for the next response, the stream reads
+//! the next request batch, solves it and answers; there is no task or
+//! channel in between.
+//!
+//! The session is saved however the stream ends: on a half-close as
+//! `completed` (then the summary is sent), on an error, a second `start` or
+//! shutdown as `interrupted` (then the status is sent); and when the client
+//! goes away the transport drops the stream, whose drop saves the session as
+//! `interrupted` in the background. Final saves run in their own task, so a
+//! drop in the middle of one cannot cut it short.
+
+use super::convert;
+use super::error::ServiceError;
+use super::inbound::{Batches, first_start};
+use super::lifecycle::{SHUTDOWN_MESSAGE, StreamGuard};
+use super::pb;
+use super::service::GaitServiceImpl;
+use crate::session::open::{OpenRequest, open};
+use crate::session::{Ingested, Live, RawFrame, SessionRecord, SessionStatus};
+use crate::storage::StorageError;
+use std::pin::Pin;
+use tonic::{Request, Response, Status, Streaming};
+use tracing::{info, warn};
+
+pub type JointAnglesResponses = Pin<
+    Box<dyn tokio_stream::Stream<Item = Result<pb::JointAnglesResponse, Status>> + Send + 'static>,
+>;
+
+#[tracing::instrument(skip_all, fields(rpc = "ComputeJointAngles", patient_id = tracing::field::Empty, session_id = tracing::field::Empty, calibration_id = tracing::field::Empty))]
+pub(super) async fn compute_joint_angles(
+    svc: &GaitServiceImpl,
+    request: Request<Streaming<pb::JointAnglesRequest>>,
+) -> Result<Response<JointAnglesResponses>, Status> {
+    let guard = svc.lifecycle.admit()?;
+    let store = svc.store_for(&request);
+    let mut inbound = request.into_inner();
+    let start = first_start(&mut inbound).await?;
+    let span = tracing::Span::current();
+    span.record("patient_id", start.patient_id.as_str());
+    let (record, solver) = open(
+        &store,
+        &OpenRequest {
+            patient_id: &start.patient_id,
+            label: &start.label,
+            calibration_id: start.calibration_id.as_deref(),
+            resume_session_id: start.resume_session_id.as_deref(),
+        },
+    )
+    .await
+    .map_err(|e| ServiceError::from_open(e, "start."))?;
+    span.record("session_id", record.session_id.as_str());
+    span.record("calibration_id", record.calibration_id.as_str());
+    info!(resumed = start.resume_session_id.is_some(), "session open");
+    let live = svc.sessions.live(store, record, solver, span);
+    let state = State {
+        slot: Slot(Some(Open {
+            live: Box::new(live),
+            guard,
+        })),
+        inbound,
+        stopped: Box::pin(svc.lifecycle.stopped()),
+        batches: Batches::new(svc.config.max_batch_frames),
+    };
+    Ok(Response::new(Box::pin(responses(state))))
+}
+
+/// A session being streamed, and the count that keeps the server from
+/// stopping before it is saved.
+struct Open {
+    /// Boxed: the stream's state moves with every message, and a session
+    /// is well over a kilobyte.
+    live: Box<Live>,
+    guard: StreamGuard,
+}
+
+/// Holds the open session; dropping it unsaved saves it as interrupted.
+struct Slot(Option<Open>);
+
+impl Drop for Slot {
+    fn drop(&mut self) {
+        if let Some(open) = self.0.take() {
+            let span = open.live.span().clone();
+            warn!(parent: &span, "client left mid-session");
+            if let Ok(rt) = tokio::runtime::Handle::try_current() {
+                rt.spawn(async move {
+                    if let Err(e) = finish(open, SessionStatus::Interrupted).await {
+                        tracing::error!(parent: &span, error = %e, "could not save an interrupted session");
+                    }
+                });
+            }
+        }
+    }
+}
+
+async fn finish(open: Open, status: SessionStatus) -> Result<SessionRecord, StorageError> {
+    let record = open.live.finish(status).await;
+    drop(open.guard);
+    record
+}
+
+/// Saves in a task of its own, so that dropping the caller cannot cut the
+/// save short.
+async fn finish_detached(open: Open, status: SessionStatus) -> Result<SessionRecord, StorageError> {
+    match tokio::spawn(finish(open, status)).await {
+        Ok(r) => r,
+        Err(join) => Err(StorageError::NotSaved {
+            what: "the session".into(),
+            reason: join.to_string(),
+        }),
+    }
+}
+
+struct State {
+    slot: Slot,
+    inbound: Streaming<pb::JointAnglesRequest>,
+    /// Resolves when the server stops; made once for the whole stream.
+    stopped: Pin<Box<dyn Future<Output = ()> + Send>>,
+    batches: Batches,
+}
+
+/// The angles of one batch, as the answer to it.
+fn answer(live: &mut Live, batch: &pb::FrameBatch, first: bool) -> pb::AngleBatch {
+    let mut out = pb::AngleBatch {
+        frames: Vec::with_capacity(batch.frames.len()),
+        session_id: if first {
+            live.record().session_id.clone()
+        } else {
+            String::new()
+        },
+        ..Default::default()
+    };
+    for f in &batch.frames {
+        let raw = RawFrame::from(f);
+        match live.ingest(&raw) {
+            Ingested::Angles(a) => out.frames.push(convert::angle_frame(&raw, &a)),
+            Ingested::Duplicate => out.duplicates += 1,
+            Ingested::Rejected(reason) => out.rejected.push(pb::RejectedFrame {
+                seq: raw.seq,
+                reason,
+            }),
+        }
+    }
+    out
+}
+
+/// The response stream of one session.
+fn responses(
+    state: State,
+) -> impl tokio_stream::Stream<Item = Result<pb::JointAnglesResponse, Status>> + Send + 'static {
+    futures_util::stream::unfold(state, |mut st| async move {
+        st.slot.0.as_ref()?;
+        let msg = tokio::select! {
+            biased;
+            _ = &mut st.stopped => None,
+            m = st.inbound.message() => Some(m),
+        };
+        let ended = |st: &mut State| st.slot.0.take().expect("checked at the top");
+        let response = match msg {
+            None => {
+                let open = ended(&mut st);
+                let id = open.live.record().session_id.clone();
+                Err(match finish_detached(open, SessionStatus::Interrupted).await {
+                    Ok(_) => ServiceError::shutting_down(format!(
+                        "{SHUTDOWN_MESSAGE}: session {id} was saved as interrupted and can be resumed"
+                    ))
+                    .into(),
+                    Err(e) => ServiceError::from(e).into(),
+                })
+            }
+            Some(Err(status)) => {
+                let open = ended(&mut st);
+                warn!(parent: open.live.span(), why = %status, "client left mid-session");
+                let _ = finish_detached(open, SessionStatus::Interrupted).await;
+                return None;
+            }
+            Some(Ok(None)) => match finish_detached(ended(&mut st), SessionStatus::Completed).await
+            {
+                Ok(record) => Ok(pb::JointAnglesResponse {
+                    msg: Some(pb::joint_angles_response::Msg::Summary(
+                        convert::session_summary(&record),
+                    )),
+                }),
+                Err(e) => Err(ServiceError::from(e).into()),
+            },
+            Some(Ok(Some(req))) => {
+                // A batch is answered here; anything else ends the stream.
+                let failure: ServiceError = match st.batches.next(req) {
+                    Err(e) => e,
+                    Ok(batch) => {
+                        let first = st.batches.message_no() == 2;
+                        let open = st.slot.0.as_mut().expect("checked at the top");
+                        let out = answer(&mut open.live, &batch, first);
+                        match open.live.maybe_checkpoint().await {
+                            Ok(()) => {
+                                let angles = pb::joint_angles_response::Msg::Angles(out);
+                                return Some((
+                                    Ok(pb::JointAnglesResponse { msg: Some(angles) }),
+                                    st,
+                                ));
+                            }
+                            Err(e) => e.into(),
+                        }
+                    }
+                };
+                let status: Status = failure.into();
+                match finish_detached(ended(&mut st), SessionStatus::Interrupted).await {
+                    Ok(_) => Err(status),
+                    Err(e) => Err(ServiceError::from(e).into()),
+                }
+            }
+        };
+        Some((response, st))
+    })
+}

@@ -1,0 +1,63 @@
+//! The wire requests a client sends, built in one place for the gateway
+//! client, the load generator and the tests.
+
+use super::convert;
+use super::pb;
+use crate::model::Recording;
+
+/// Frames `range` of a recording as wire frames (`seq` = index + 1).
+pub fn recording_frames(rec: &Recording, range: std::ops::Range<usize>) -> Vec<pb::ImuFrame> {
+    range.map(|i| convert::imu_frame(rec, i)).collect()
+}
+
+/// An N-pose calibration start for `patient_id`; an empty axis is `+z`.
+pub fn calibration_start(patient_id: &str, pelvis_forward_axis: &str) -> pb::CalibrationStart {
+    pb::CalibrationStart {
+        patient_id: patient_id.to_owned(),
+        method: pb::CalibrationMethod::NPose as i32,
+        pelvis_forward_axis: pelvis_forward_axis.to_owned(),
+        ..Default::default()
+    }
+}
+
+/// A whole calibration stream: the start, then `frames` in messages of
+/// `batch` frames.
+pub fn calibrate_requests(
+    start: pb::CalibrationStart,
+    frames: &[pb::ImuFrame],
+    batch: usize,
+) -> Vec<pb::CalibrateRequest> {
+    use pb::calibrate_request::Msg;
+    let mut v = vec![pb::CalibrateRequest {
+        msg: Some(Msg::Start(start)),
+    }];
+    v.extend(frames.chunks(batch.max(1)).map(|c| pb::CalibrateRequest {
+        msg: Some(Msg::Frames(pb::FrameBatch { frames: c.to_vec() })),
+    }));
+    v
+}
+
+/// A joint-angle session start: a new session, or `resume` an interrupted one.
+pub fn session_start(
+    patient_id: &str,
+    label: &str,
+    resume: Option<String>,
+) -> pb::JointAnglesRequest {
+    pb::JointAnglesRequest {
+        msg: Some(pb::joint_angles_request::Msg::Start(pb::SessionStart {
+            patient_id: patient_id.to_owned(),
+            label: label.to_owned(),
+            resume_session_id: resume,
+            ..Default::default()
+        })),
+    }
+}
+
+/// One batch of frames of a joint-angle session.
+pub fn session_frames(frames: Vec<pb::ImuFrame>) -> pb::JointAnglesRequest {
+    pb::JointAnglesRequest {
+        msg: Some(pb::joint_angles_request::Msg::Frames(pb::FrameBatch {
+            frames,
+        })),
+    }
+}

@@ -1,0 +1,13 @@
+//! A joint-angle session: the rules its frames follow (`rules`), what is
+//! kept of it (`record`), how it opens or resumes (`open`), and its life
+//! while it streams: ingest, checkpoints, the final save (`live`). No
+//! protobuf here: the gRPC layer converts at its edge.
+
+mod live;
+pub mod open;
+mod record;
+mod rules;
+
+pub use live::{Ingested, Live, Sessions};
+pub use record::{SessionRecord, SessionStatus};
+pub use rules::{Admission, FrameGate, FrameOutcome, RawFrame, SeqSet, SessionState};

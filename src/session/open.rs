@@ -1,0 +1,202 @@
+//! Opening a session: a new one on the patient's calibration, or an
+//! interrupted one resumed. Everything is checked and the calibration is
+//! resolved before anything is written, so a refused open changes nothing.
+
+use super::{SessionRecord, SessionState, SessionStatus};
+use crate::kinematics::Solver;
+use crate::storage::{StorageError, Store, StoredCalibration};
+use crate::sys::clock::now_us;
+
+/// What a stream asks for when it opens a session.
+#[derive(Clone, Copy, Debug, Default)]
+pub struct OpenRequest<'a> {
+    pub patient_id: &'a str,
+    pub label: &'a str,
+    /// The calibration to use; `None` (or empty): the patient's newest.
+    pub calibration_id: Option<&'a str>,
+    /// An interrupted session to resume instead of a new one.
+    pub resume_session_id: Option<&'a str>,
+}
+
+/// Why a session could not be opened. `field` names the request field at
+/// fault, as [`OpenRequest`] spells it.
+#[derive(Debug, thiserror::Error)]
+pub enum OpenError {
+    #[error("{field}: {message}")]
+    Invalid {
+        field: &'static str,
+        message: String,
+    },
+    #[error("patient_id: unknown patient `{0}`: register it or calibrate first")]
+    UnknownPatient(String),
+    #[error("calibration_id: no calibration `{calibration_id}` for patient `{patient_id}`")]
+    UnknownCalibration {
+        patient_id: String,
+        calibration_id: String,
+    },
+    #[error("calibration_id: patient `{0}` has no calibration: run Calibrate first")]
+    NoCalibration(String),
+    #[error("resume_session_id: no session `{session_id}` for patient `{patient_id}`")]
+    UnknownSession {
+        patient_id: String,
+        session_id: String,
+    },
+    #[error("calibration_id: `{asked}` is not the calibration of the resumed session ({actual})")]
+    CalibrationMismatch { asked: String, actual: String },
+    #[error(
+        "resume_session_id: session `{session_id}` is {}; only an interrupted session can be resumed",
+        status.as_str()
+    )]
+    NotResumable {
+        session_id: String,
+        status: SessionStatus,
+    },
+    #[error(transparent)]
+    Storage(#[from] StorageError),
+}
+
+/// Labels longer than this are refused.
+pub const MAX_LABEL_CHARS: usize = 200;
+
+/// `[A-Za-z0-9._:-]{1,128}`: an opaque pseudonymous id, never a name.
+pub fn validate_patient_id(id: &str) -> Result<(), String> {
+    if id.is_empty() {
+        return Err("is required".into());
+    }
+    let ok = id.len() <= 128
+        && id
+            .bytes()
+            .all(|b| b.is_ascii_alphanumeric() || b"._:-".contains(&b));
+    if ok {
+        Ok(())
+    } else {
+        Err("must be 1 to 128 characters of A-Z a-z 0-9 . _ : - (an opaque pseudonymous id, never a name)".into())
+    }
+}
+
+/// The patient id is well formed and registered.
+pub async fn known_patient(store: &Store, patient_id: &str) -> Result<(), OpenError> {
+    validate_patient_id(patient_id).map_err(|message| OpenError::Invalid {
+        field: "patient_id",
+        message,
+    })?;
+    if store.patient_exists(patient_id).await? {
+        Ok(())
+    } else {
+        Err(OpenError::UnknownPatient(patient_id.to_owned()))
+    }
+}
+
+/// The calibration a stream uses: the one named, or the patient's newest.
+pub async fn resolve_calibration(
+    store: &Store,
+    patient_id: &str,
+    calibration_id: Option<&str>,
+) -> Result<StoredCalibration, OpenError> {
+    match calibration_id.filter(|id| !id.is_empty()) {
+        Some(id) => store
+            .get_calibration(id)
+            .await?
+            .filter(|c| c.patient_id == patient_id)
+            .ok_or_else(|| OpenError::UnknownCalibration {
+                patient_id: patient_id.to_owned(),
+                calibration_id: id.to_owned(),
+            }),
+        None => store
+            .latest_calibration(patient_id)
+            .await?
+            .ok_or_else(|| OpenError::NoCalibration(patient_id.to_owned())),
+    }
+}
+
+/// Creates the session `req` asks for, or reopens the interrupted one it
+/// resumes, and the solver for its calibration.
+pub async fn open(
+    store: &Store,
+    req: &OpenRequest<'_>,
+) -> Result<(SessionRecord, Solver), OpenError> {
+    known_patient(store, req.patient_id).await?;
+    if req.label.chars().count() > MAX_LABEL_CHARS {
+        return Err(OpenError::Invalid {
+            field: "label",
+            message: format!("longer than {MAX_LABEL_CHARS} characters"),
+        });
+    }
+    match req.resume_session_id {
+        Some(id) => resume(store, req, id).await,
+        None => create(store, req).await,
+    }
+}
+
+async fn create(
+    store: &Store,
+    req: &OpenRequest<'_>,
+) -> Result<(SessionRecord, Solver), OpenError> {
+    let cal = resolve_calibration(store, req.patient_id, req.calibration_id).await?;
+    let record = SessionRecord {
+        session_id: uuid::Uuid::new_v4().to_string(),
+        patient_id: req.patient_id.to_owned(),
+        calibration_id: cal.calibration_id.clone(),
+        label: req.label.to_owned(),
+        status: SessionStatus::Open,
+        started_at_us: now_us(),
+        ended_at_us: None,
+        state: SessionState::default(),
+    };
+    store.create_session(&record).await?;
+    Ok((record, Solver::new(&cal.calibration)))
+}
+
+async fn resume(
+    store: &Store,
+    req: &OpenRequest<'_>,
+    session_id: &str,
+) -> Result<(SessionRecord, Solver), OpenError> {
+    let mut record = store
+        .get_session(session_id)
+        .await?
+        .filter(|s| s.patient_id == req.patient_id)
+        .ok_or_else(|| OpenError::UnknownSession {
+            patient_id: req.patient_id.to_owned(),
+            session_id: session_id.to_owned(),
+        })?;
+    if let Some(asked) = req.calibration_id.filter(|c| !c.is_empty())
+        && asked != record.calibration_id
+    {
+        return Err(OpenError::CalibrationMismatch {
+            asked: asked.to_owned(),
+            actual: record.calibration_id,
+        });
+    }
+    let not_resumable = |status| OpenError::NotResumable {
+        session_id: session_id.to_owned(),
+        status,
+    };
+    if record.status != SessionStatus::Interrupted {
+        return Err(not_resumable(record.status));
+    }
+    // The calibration first: a failure here leaves the session interrupted,
+    // and so still resumable.
+    let cal = resolve_calibration(store, req.patient_id, Some(&record.calibration_id)).await?;
+    if !store.reopen_session(session_id).await? {
+        // Another stream reopened it in between.
+        return Err(not_resumable(SessionStatus::Open));
+    }
+    record.status = SessionStatus::Open;
+    record.ended_at_us = None;
+    Ok((record, Solver::new(&cal.calibration)))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn patient_ids_are_opaque_tokens() {
+        assert!(validate_patient_id("p-0042.a:b_c").is_ok());
+        assert_eq!(validate_patient_id("").unwrap_err(), "is required");
+        assert!(validate_patient_id("Jane Doe").is_err());
+        assert!(validate_patient_id(&"x".repeat(129)).is_err());
+        assert!(validate_patient_id(&"x".repeat(128)).is_ok());
+    }
+}

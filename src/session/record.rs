@@ -1,0 +1,43 @@
+//! A session as the service keeps it: its ids, status and running state.
+
+use super::rules::SessionState;
+
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum SessionStatus {
+    Open,
+    Completed,
+    Interrupted,
+}
+
+impl SessionStatus {
+    pub const fn as_str(self) -> &'static str {
+        match self {
+            SessionStatus::Open => "open",
+            SessionStatus::Completed => "completed",
+            SessionStatus::Interrupted => "interrupted",
+        }
+    }
+
+    pub fn parse(s: &str) -> Option<SessionStatus> {
+        [
+            SessionStatus::Open,
+            SessionStatus::Completed,
+            SessionStatus::Interrupted,
+        ]
+        .into_iter()
+        .find(|x| x.as_str() == s)
+    }
+}
+
+/// A session as stored.
+#[derive(Clone, Debug)]
+pub struct SessionRecord {
+    pub session_id: String,
+    pub patient_id: String,
+    pub calibration_id: String,
+    pub label: String,
+    pub status: SessionStatus,
+    pub started_at_us: i64,
+    pub ended_at_us: Option<i64>,
+    pub state: SessionState,
+}

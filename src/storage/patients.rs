@@ -1,0 +1,39 @@
+//! Patients: opaque pseudonymous ids, registered once per tenant.
+
+use super::{Result, Store};
+use crate::sys::clock::now_us;
+use sqlx::Row;
+
+impl Store {
+    /// Registers a patient (idempotent); returns its creation time.
+    #[tracing::instrument(skip(self))]
+    pub async fn register_patient(&self, patient_id: &str) -> Result<i64> {
+        sqlx::query(
+            "INSERT INTO patients (tenant_id, patient_id, created_at_us) VALUES ($1, $2, $3) \
+             ON CONFLICT (tenant_id, patient_id) DO NOTHING",
+        )
+        .bind(&self.tenant)
+        .bind(patient_id)
+        .bind(now_us())
+        .execute(&self.pool)
+        .await?;
+        let row = sqlx::query(
+            "SELECT created_at_us FROM patients WHERE tenant_id = $1 AND patient_id = $2",
+        )
+        .bind(&self.tenant)
+        .bind(patient_id)
+        .fetch_one(&self.pool)
+        .await?;
+        Ok(row.try_get(0)?)
+    }
+
+    pub async fn patient_exists(&self, patient_id: &str) -> Result<bool> {
+        let row =
+            sqlx::query("SELECT COUNT(*) FROM patients WHERE tenant_id = $1 AND patient_id = $2")
+                .bind(&self.tenant)
+                .bind(patient_id)
+                .fetch_one(&self.pool)
+                .await?;
+        Ok(row.try_get::<i64, _>(0)? > 0)
+    }
+}
