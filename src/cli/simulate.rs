@@ -36,6 +36,7 @@ pub struct SimulateArgs {
     /// Turn rate after the N-pose, degrees per second.
     #[arg(long, default_value_t = 0.0, allow_hyphen_values = true)]
     pub turn_deg_per_s: f64,
+    /// The random number generator's seed (not the paper).
     #[arg(long, default_value_t = 1)]
     pub seed: u64,
     /// The recording to write.

@@ -29,6 +29,7 @@ pub struct GoniometerArgs {
     /// Independent repetitions, each with new placements and mounts.
     #[arg(long, default_value_t = 10)]
     pub trials: usize,
+    /// The random number generator's seed (not the paper).
     #[arg(long, default_value_t = 1)]
     pub seed: u64,
 }
@@ -41,6 +42,7 @@ pub struct SyntheticArgs {
     /// Heading error of the pelvis sensor's forward axis, degrees.
     #[arg(long, default_value_t = 0.0, allow_hyphen_values = true)]
     pub forward_axis_error_deg: f64,
+    /// The random number generator's seed (not the paper).
     #[arg(long, default_value_t = 1)]
     pub seed: u64,
 }
@@ -118,7 +120,7 @@ fn synthetic_table(a: &SyntheticArgs) -> Result<String> {
     let mut s = String::new();
     let _ = writeln!(
         s,
-        "RMSE (degrees) against the simulator's truth: random mounts, {}° noise per axis, pelvis forward-axis error {}°, seed {}",
+        "RMSE (degrees) against the simulator's truth: random mounts, {}° noise per axis, pelvis forward-axis error {}°, random seed {}",
         a.noise_deg, a.forward_axis_error_deg, a.seed
     );
     let motions = [Motion::Gait, Motion::SitToStand, Motion::StepUp];

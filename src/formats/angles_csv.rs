@@ -3,10 +3,11 @@
 //! truth files). Degrees, nine decimals; a joint that could not be computed
 //! (a sensor missing) is three empty cells.
 
-use super::{FormatError, ReadError, write_number};
+use super::ReadError;
+use super::csv_table::{Table, TableWriter};
 use crate::kinematics::{AngleKind, FrameAngles, Joint};
 use crate::model::AngleSeries;
-use std::io::{BufRead, Write};
+use std::io::{Read, Write};
 
 /// The 19 column names.
 pub fn header() -> Vec<String> {
@@ -20,104 +21,41 @@ pub fn header() -> Vec<String> {
 }
 
 /// Writes one header and the frames.
-pub fn write(mut out: impl Write, series: &AngleSeries) -> std::io::Result<()> {
-    writeln!(out, "{}", header().join(","))?;
-    let mut line = String::with_capacity(19 * 15);
+pub fn write(out: impl Write, series: &AngleSeries) -> std::io::Result<()> {
+    let mut w = TableWriter::new(out, &header())?;
     for (t, f) in series.times.iter().zip(&series.frames) {
-        line.clear();
-        write_number(&mut line, *t, 6);
+        w.number(Some(*t), 6)?;
         for j in &f.joints {
-            match j {
-                Some(a) => {
-                    for v in a {
-                        line.push(',');
-                        write_number(&mut line, *v, 9);
-                    }
-                }
-                None => line.push_str(",,,"),
+            for v in j.map_or([None; 3], |a| a.map(Some)) {
+                w.number(v, 9)?;
             }
         }
-        line.push('\n');
-        out.write_all(line.as_bytes())?;
+        w.end_row()?;
     }
-    Ok(())
+    w.finish()
 }
 
-/// Reads an angles file (columns by name, in any order).
-pub fn read(reader: impl BufRead, source_name: &str) -> Result<AngleSeries, ReadError> {
-    let io = |source| ReadError::Io {
-        source_name: source_name.to_owned(),
-        source,
-    };
-    let err = |line: usize, col: Option<&str>, msg: String| {
-        ReadError::from(FormatError::new(source_name, line, col, msg))
-    };
-    let mut lines = reader.lines().enumerate();
-    let header_line = match lines.next() {
-        Some((_, l)) => l.map_err(io)?,
-        None => return Err(err(0, None, "empty file: no header".into())),
-    };
-    let names: Vec<&str> = header_line.split(',').map(str::trim).collect();
-    let expected = header();
-    let mut position = vec![usize::MAX; expected.len()];
-    for (i, name) in names.iter().enumerate() {
-        let k = expected
-            .iter()
-            .position(|e| e == name)
-            .ok_or_else(|| err(1, Some(name), "unknown column in the header".into()))?;
-        if position[k] != usize::MAX {
-            return Err(err(1, Some(name), "column appears twice".into()));
-        }
-        position[k] = i;
-    }
-    if let Some(k) = position.iter().position(|&p| p == usize::MAX) {
-        return Err(err(
-            1,
-            Some(&expected[k]),
-            "column missing from the header".into(),
-        ));
-    }
-
+/// Reads an angles file row by row (columns by name, in any order).
+pub fn read(reader: impl Read, source_name: &str) -> Result<AngleSeries, ReadError> {
+    let mut table = Table::open(reader, source_name, header())?;
     let mut series = AngleSeries::default();
-    for (i, line) in lines {
-        let line_no = i + 1;
-        let line = line.map_err(io)?;
-        if line.trim().is_empty() {
-            continue;
-        }
-        let cells: Vec<&str> = line.split(',').map(str::trim).collect();
-        if cells.len() != names.len() {
-            return Err(err(
-                line_no,
-                None,
-                format!("{} cells, the header has {}", cells.len(), names.len()),
-            ));
-        }
-        let value = |k: usize| -> Result<Option<f64>, ReadError> {
-            let cell = cells[position[k]];
-            if cell.is_empty() {
-                return Ok(None);
-            }
-            match cell.parse::<f64>() {
-                Ok(v) if v.is_finite() => Ok(Some(v)),
-                _ => Err(err(
-                    line_no,
-                    Some(&expected[k]),
-                    format!("`{cell}` is not a finite number"),
-                )),
-            }
-        };
-        let t = value(0)?.ok_or_else(|| err(line_no, Some("time_s"), "time is empty".into()))?;
+    while let Some(row) = table.next_row()? {
+        let t = row
+            .finite(0)?
+            .ok_or_else(|| row.error(0, "time is empty"))?;
         let mut frame = FrameAngles::default();
         for j in Joint::ALL {
             let base = 1 + 3 * j.index();
-            frame.joints[j.index()] = match [value(base)?, value(base + 1)?, value(base + 2)?] {
+            frame.joints[j.index()] = match [
+                row.finite(base)?,
+                row.finite(base + 1)?,
+                row.finite(base + 2)?,
+            ] {
                 [Some(a), Some(b), Some(c)] => Some([a, b, c]),
                 [None, None, None] => None,
                 _ => {
-                    return Err(err(
-                        line_no,
-                        Some(&expected[base]),
+                    return Err(row.error(
+                        base,
                         format!(
                             "{j} is partly empty: leave all three cells empty for an absent joint"
                         ),

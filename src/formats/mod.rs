@@ -1,9 +1,13 @@
-//! Files in and out: the CSV recording and angles formats.
+//! Files in and out: recordings from gaitq CSV, Xsens MT Manager folders,
+//! OpenSim `.sto` and MVNX (`import` picks by path); angles as CSV, OpenSim
+//! `.mot` and a summary JSON.
 //!
-//! Readers take any `BufRead` plus a source name for messages; every error
-//! names the source, the line and the column. Writers take any `Write`.
+//! Readers take a reader (`Read` or `BufRead`) plus a source name for
+//! messages; every error names the source, the line and the column. Writers
+//! take any `Write`. The two CSV formats share `csv_table`.
 
 pub mod angles_csv;
+mod csv_table;
 pub mod imu_names;
 pub mod mot;
 pub mod mvnx;

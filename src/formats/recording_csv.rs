@@ -2,15 +2,16 @@
 //! segments (`q_GS`, scalar first). Four empty cells are a missing sensor.
 //!
 //! Columns are found by name, so their order is free; every one of the 29
-//! must be there and no other. A near-unit quaternion is normalized; a
+//! must be there and no other (see `csv_table`). A near-unit quaternion is normalized; a
 //! non-finite, zero or clearly non-unit one is an error naming the line and
 //! the column.
 
-use super::{FormatError, ReadError, write_number};
+use super::ReadError;
+use super::csv_table::{Table, TableWriter};
 use crate::kinematics::rotation::unit_quaternion;
 use crate::kinematics::{SEGMENTS, SensorFrame};
 use crate::model::Recording;
-use std::io::{BufRead, Write};
+use std::io::{Read, Write};
 
 const COMPONENTS: [&str; 4] = ["w", "x", "y", "z"];
 
@@ -25,119 +26,40 @@ pub fn header() -> Vec<String> {
     h
 }
 
-/// Reads a recording; `source_name` (a path, say) goes into error messages.
-pub fn read(reader: impl BufRead, source_name: &str) -> Result<Recording, ReadError> {
-    let mut lines = reader.lines().enumerate();
-    let io = |source| ReadError::Io {
-        source_name: source_name.to_owned(),
-        source,
-    };
-    let fmt_err = |line: usize, col: Option<&str>, msg: String| {
-        ReadError::from(FormatError::new(source_name, line, col, msg))
-    };
-
-    let header_line = loop {
-        match lines.next() {
-            None => return Err(fmt_err(0, None, "empty file: no header".into())),
-            Some((_, l)) => {
-                let l = l.map_err(io)?;
-                if !l.trim().is_empty() {
-                    break l;
-                }
-            }
-        }
-    };
-    let names: Vec<&str> = header_line.split(',').map(str::trim).collect();
-    let expected = header();
-    // position[k] = index in the file of expected column k
-    let mut position = vec![usize::MAX; expected.len()];
-    for (i, name) in names.iter().enumerate() {
-        let k = expected
-            .iter()
-            .position(|e| e == name)
-            .ok_or_else(|| fmt_err(1, Some(name), "unknown column in the header".to_owned()))?;
-        if position[k] != usize::MAX {
-            return Err(fmt_err(1, Some(name), "column appears twice".to_owned()));
-        }
-        position[k] = i;
-    }
-    if let Some(k) = position.iter().position(|&p| p == usize::MAX) {
-        return Err(fmt_err(
-            1,
-            Some(&expected[k]),
-            "column missing from the header".to_owned(),
-        ));
-    }
-
+/// Reads a recording row by row; `source_name` (a path, say) goes into
+/// error messages.
+pub fn read(reader: impl Read, source_name: &str) -> Result<Recording, ReadError> {
+    let mut table = Table::open(reader, source_name, header())?;
     let mut rec = Recording::default();
-    for (i, line) in lines {
-        let line_no = i + 1;
-        let line = line.map_err(io)?;
-        if line.trim().is_empty() {
-            continue;
-        }
-        let cells: Vec<&str> = line.split(',').map(str::trim).collect();
-        if cells.len() != names.len() {
-            return Err(fmt_err(
-                line_no,
-                None,
-                format!("{} cells, the header has {}", cells.len(), names.len()),
-            ));
-        }
-        let number = |k: usize| -> Result<Option<f64>, ReadError> {
-            let cell = cells[position[k]];
-            if cell.is_empty() {
-                return Ok(None);
-            }
-            cell.parse::<f64>().map(Some).map_err(|_| {
-                fmt_err(
-                    line_no,
-                    Some(&expected[k]),
-                    format!("`{cell}` is not a number"),
-                )
-            })
-        };
-        let t = number(0)?.filter(|t| t.is_finite()).ok_or_else(|| {
-            fmt_err(
-                line_no,
-                Some("time_s"),
-                "time must be a finite number".into(),
-            )
-        })?;
+    while let Some(row) = table.next_row()? {
+        let t = row
+            .number(0)?
+            .filter(|t| t.is_finite())
+            .ok_or_else(|| row.error(0, "time must be a finite number"))?;
         if let Some(&prev) = rec.times.last()
             && t <= prev
         {
-            return Err(fmt_err(
-                line_no,
-                Some("time_s"),
-                format!("time {t} does not increase (previous {prev})"),
-            ));
+            return Err(row.error(0, format!("time {t} does not increase (previous {prev})")));
         }
         let mut frame = SensorFrame::default();
         for s in SEGMENTS {
             let base = 1 + 4 * s.index();
             let q = [
-                number(base)?,
-                number(base + 1)?,
-                number(base + 2)?,
-                number(base + 3)?,
+                row.number(base)?,
+                row.number(base + 1)?,
+                row.number(base + 2)?,
+                row.number(base + 3)?,
             ];
             match q {
                 [None, None, None, None] => {}
                 [Some(w), Some(x), Some(y), Some(z)] => {
-                    let q = unit_quaternion(w, x, y, z).map_err(|e| {
-                        fmt_err(
-                            line_no,
-                            Some(&expected[base]),
-                            format!("{} quaternion: {e}", s.name()),
-                        )
-                    })?;
+                    let q = unit_quaternion(w, x, y, z)
+                        .map_err(|e| row.error(base, format!("{} quaternion: {e}", s.name())))?;
                     frame.orientations[s.index()] = Some(q);
                 }
                 _ => {
-                    return Err(fmt_err(
-                        line_no,
-                        Some(&expected[base]),
+                    return Err(row.error(
+                        base,
                         format!(
                             "{} quaternion is partly empty: leave all four cells empty for a missing sensor",
                             s.name()
@@ -153,27 +75,18 @@ pub fn read(reader: impl BufRead, source_name: &str) -> Result<Recording, ReadEr
 }
 
 /// Writes a recording with nine decimals (a missing sensor as empty cells).
-pub fn write(mut out: impl Write, rec: &Recording) -> std::io::Result<()> {
-    writeln!(out, "{}", header().join(","))?;
-    let mut line = String::with_capacity(29 * 13);
+pub fn write(out: impl Write, rec: &Recording) -> std::io::Result<()> {
+    let mut w = TableWriter::new(out, &header())?;
     for (t, frame) in rec.times.iter().zip(&rec.frames) {
-        line.clear();
-        write_number(&mut line, *t, 6);
+        w.number(Some(*t), 6)?;
         for q in &frame.orientations {
-            match q {
-                Some(q) => {
-                    for v in [q.w, q.i, q.j, q.k] {
-                        line.push(',');
-                        write_number(&mut line, v, 9);
-                    }
-                }
-                None => line.push_str(",,,,"),
+            for v in q.map_or([None; 4], |q| [q.w, q.i, q.j, q.k].map(Some)) {
+                w.number(v, 9)?;
             }
         }
-        line.push('\n');
-        out.write_all(line.as_bytes())?;
+        w.end_row()?;
     }
-    Ok(())
+    w.finish()
 }
 
 #[cfg(test)]

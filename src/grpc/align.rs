@@ -2,12 +2,12 @@
 //! task reads the client and answers through a bounded channel; a failed
 //! send means the client left.
 
+use super::context::Context;
 use super::convert;
 use super::error::ServiceError;
 use super::inbound::{Batches, first_start};
 use super::lifecycle::SHUTDOWN_MESSAGE;
 use super::pb;
-use super::service::GaitServiceImpl;
 use crate::kinematics::Solver;
 use crate::session::open::{known_patient, resolve_calibration};
 use crate::session::{Admission, FrameGate, RawFrame};
@@ -32,7 +32,7 @@ enum End {
 
 #[tracing::instrument(skip_all, fields(rpc = "AlignStream", patient_id = tracing::field::Empty, calibration_id = tracing::field::Empty))]
 pub(super) async fn align_stream(
-    svc: &GaitServiceImpl,
+    svc: &Context,
     request: Request<Streaming<pb::AlignRequest>>,
 ) -> Result<Response<AlignResponses>, Status> {
     let guard = svc.lifecycle.admit()?;

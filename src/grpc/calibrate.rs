@@ -2,12 +2,12 @@
 //! calibration window's frames; the calibration is computed when the client
 //! half-closes, stored as the patient's next version, and returned.
 
+use super::context::Context;
 use super::convert;
 use super::error::ServiceError;
 use super::inbound::{Batches, first_start};
 use super::lifecycle::SHUTDOWN_MESSAGE;
 use super::pb;
-use super::service::GaitServiceImpl;
 use crate::kinematics::{Calibration, CalibrationMethod, CalibrationOptions, ForwardAxis};
 use crate::session::open::validate_patient_id;
 use crate::session::{Admission, FrameGate, RawFrame};
@@ -16,7 +16,7 @@ use tracing::info;
 
 #[tracing::instrument(skip_all, fields(rpc = "Calibrate", patient_id = tracing::field::Empty, calibration_id = tracing::field::Empty))]
 pub(super) async fn calibrate(
-    svc: &GaitServiceImpl,
+    svc: &Context,
     request: Request<Streaming<pb::CalibrateRequest>>,
 ) -> Result<Response<pb::CalibrateResponse>, Status> {
     let _guard = svc.lifecycle.admit()?;

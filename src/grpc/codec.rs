@@ -2,10 +2,8 @@
 //! contiguous slice.
 //!
 //! tonic's stock prost codec decodes through its `DecodeBuf`, so every
-//! field read is a bounds-checked call through the buffer's cursor; a frame
-//! of seven quaternions is some hundred of them, and decoding was the
-//! largest single cost of a 60 Hz stream on the server (about 7,800
-//! instructions a message, measured with callgrind). A message is always
+//! field read is a bounds-checked call through the buffer's cursor, some
+//! hundred of them for a frame of seven quaternions. A message is always
 //! whole in one buffer by the time it is decoded, so this decodes the same
 //! bytes from a `&[u8]`, and encodes as the stock codec does.
 

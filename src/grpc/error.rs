@@ -1,8 +1,9 @@
 //! The service's errors and their one mapping to gRPC status codes.
 //!
 //! Every status carries a `google.rpc.ErrorInfo` (domain `gaitq.v1`) whose
-//! `reason` is one of [`Reason`], and, when a request field is at fault, a
-//! `google.rpc.BadRequest` naming it; a retryable one carries a
+//! `reason` is one of [`Reason`] and whose metadata `field` names the
+//! request field at fault, if one is; an `INVALID_ARGUMENT` also carries a
+//! `google.rpc.BadRequest` field violation, and an `UNAVAILABLE` a
 //! `google.rpc.RetryInfo`. Clients branch on the reason, never on the text.
 
 use crate::kinematics::CalibrationError;
@@ -217,14 +218,14 @@ impl From<ServiceError> for Status {
                 } else {
                     format!("{field}: {message}")
                 };
-                let mut details = info(reason);
+                let mut details = info(reason, &field);
                 if code == Code::InvalidArgument && !field.is_empty() {
                     details.add_bad_request_violation(field, message);
                 }
                 Status::with_error_details(code, text, details)
             }
             ServiceError::Unavailable { reason, message } => {
-                let mut details = info(reason);
+                let mut details = info(reason, "");
                 details.set_retry_info(Some(RETRY_AFTER));
                 Status::with_error_details(Code::Unavailable, message, details)
             }
@@ -234,19 +235,21 @@ impl From<ServiceError> for Status {
                 Status::with_error_details(
                     Code::Internal,
                     "internal storage error; the server log has the details",
-                    info(Reason::StorageFailure),
+                    info(Reason::StorageFailure, ""),
                 )
             }
         }
     }
 }
 
-fn info(reason: Reason) -> ErrorDetails {
-    ErrorDetails::with_error_info(
-        reason.as_str(),
-        ERROR_DOMAIN,
-        std::collections::HashMap::new(),
-    )
+/// The `ErrorInfo`: the reason, and the field at fault (if one is) as
+/// metadata `field`.
+fn info(reason: Reason, field: &str) -> ErrorDetails {
+    let mut metadata = std::collections::HashMap::new();
+    if !field.is_empty() {
+        metadata.insert("field".to_owned(), field.to_owned());
+    }
+    ErrorDetails::with_error_info(reason.as_str(), ERROR_DOMAIN, metadata)
 }
 
 /// The reason a status from a gaitq server carries, if any.

@@ -10,12 +10,12 @@
 //! `interrupted` in the background. Final saves run in their own task, so a
 //! drop in the middle of one cannot cut it short.
 
+use super::context::Context;
 use super::convert;
 use super::error::ServiceError;
 use super::inbound::{Batches, first_start};
 use super::lifecycle::{SHUTDOWN_MESSAGE, StreamGuard};
 use super::pb;
-use super::service::GaitServiceImpl;
 use crate::session::open::{OpenRequest, open};
 use crate::session::{Ingested, Live, RawFrame, SessionRecord, SessionStatus};
 use crate::storage::StorageError;
@@ -29,7 +29,7 @@ pub type JointAnglesResponses = Pin<
 
 #[tracing::instrument(skip_all, fields(rpc = "ComputeJointAngles", patient_id = tracing::field::Empty, session_id = tracing::field::Empty, calibration_id = tracing::field::Empty))]
 pub(super) async fn compute_joint_angles(
-    svc: &GaitServiceImpl,
+    svc: &Context,
     request: Request<Streaming<pb::JointAnglesRequest>>,
 ) -> Result<Response<JointAnglesResponses>, Status> {
     let guard = svc.lifecycle.admit()?;

@@ -21,6 +21,7 @@ mod align;
 mod calibrate;
 pub mod client;
 pub mod codec;
+mod context;
 mod convert;
 mod error;
 mod inbound;
@@ -32,9 +33,9 @@ pub mod requests;
 mod server;
 mod service;
 
+pub use context::{ServerConfig, Tenant};
 pub use error::{ERROR_DOMAIN, Reason, ServiceError, reason_of};
-pub use server::{ServeError, ServerConfig, serve};
-pub use service::Tenant;
+pub use server::{ServeError, serve};
 
 /// The largest message either side decodes (a long stored session's
 /// angles, a calibration window).

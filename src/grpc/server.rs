@@ -7,39 +7,15 @@
 //! its session as `interrupted`; when the last one has saved, the server
 //! stops and `serve` returns.
 
+use super::context::{Context, ServerConfig};
 use super::lifecycle::Lifecycle;
 use super::pb::{self, gait_service_server::GaitServiceServer};
 use super::service::GaitServiceImpl;
 use super::{CONNECTION_WINDOW_BYTES, MAX_MESSAGE_BYTES, STREAM_WINDOW_BYTES};
 use crate::storage::Store;
 use std::future::Future;
-use std::time::Duration;
 use tokio::net::TcpListener;
 use tracing::info;
-
-/// Limits and timings of the service.
-#[derive(Clone, Debug)]
-pub struct ServerConfig {
-    /// Most frames in one `FrameBatch`.
-    pub max_batch_frames: usize,
-    /// Most frames in one calibration stream.
-    pub max_calibration_frames: usize,
-    /// How long open streams may run on after a shutdown signal.
-    pub drain: Duration,
-    /// How often an open session's counts are saved while it streams.
-    pub checkpoint_interval: Duration,
-}
-
-impl Default for ServerConfig {
-    fn default() -> Self {
-        ServerConfig {
-            max_batch_frames: 1000,
-            max_calibration_frames: 60_000,
-            drain: Duration::from_secs(3),
-            checkpoint_interval: Duration::from_secs(5),
-        }
-    }
-}
 
 #[derive(Debug, thiserror::Error)]
 pub enum ServeError {
@@ -68,8 +44,9 @@ pub async fn serve(
         .register_encoded_file_descriptor_set(pb::FILE_DESCRIPTOR_SET)
         .register_encoded_file_descriptor_set(tonic_health::pb::FILE_DESCRIPTOR_SET)
         .build_v1()?;
-    let service = GaitServiceServer::new(GaitServiceImpl::new(store, config, lifecycle))
-        .max_decoding_message_size(MAX_MESSAGE_BYTES);
+    let service =
+        GaitServiceServer::new(GaitServiceImpl::new(Context::new(store, config, lifecycle)))
+            .max_decoding_message_size(MAX_MESSAGE_BYTES);
 
     let local = listener.local_addr().ok();
     info!(address = ?local, "gaitq serving");

@@ -1,4 +1,4 @@
-//! The kinematics core: the seed method (METHOD.md) as pure functions.
+//! The kinematics core: the seed method (`docs/METHOD.md`) as pure functions.
 //!
 //! **Invariant:** nothing in this module tree does I/O, spawns tasks, or
 //! knows about protobuf, SQL or files. It imports only `std` (no `std::fs`,
@@ -15,10 +15,14 @@
 //!   quaternion into three angles for all 12 axis sequences (seed eqs. 1–8).
 //! - [`skeleton`]: segments, joints, sides and angle names.
 //! - [`mean`]: the quaternion mean of a still window (Markley).
-//! - [`calibration`]: the N-pose calibration (seed §3.1).
+//! - [`angles`]: a frame's sensor orientations and joint angles, and the
+//!   clinical sign convention.
+//! - [`calibration`]: calibrations, one entry point dispatching on the
+//!   method (the seed's N-pose, §3.1).
 //! - [`solver`]: alignment and joint angles per frame (seed §3.2).
 //! - [`metrics`]: RMSE and CMC (seed eqs. 15–19).
 
+pub mod angles;
 pub mod calibration;
 pub mod gait;
 pub mod mean;
@@ -28,13 +32,14 @@ pub mod skeleton;
 pub mod solver;
 pub mod stats;
 
+pub use angles::{FrameAngles, JointAngles, SensorFrame};
 pub use calibration::{
     Calibration, CalibrationError, CalibrationMethod, CalibrationOptions, ForwardAxis,
     ReferencePose, SensorQuality,
 };
 pub use rotation::{Axis, Sequence};
 pub use skeleton::{AngleKind, Joint, JointKind, SEGMENTS, Segment, Side};
-pub use solver::{FrameAngles, JointAngles, SensorFrame, Solver};
+pub use solver::Solver;
 
 /// A unit quaternion in double precision: the only orientation type of the core.
 pub type Quat = nalgebra::UnitQuaternion<f64>;

@@ -250,7 +250,7 @@ pub fn factor_zxy(q: &Quat) -> [f64; 3] {
 }
 
 /// The seed's own factorization of `q = a³ ⊗ b² ⊗ c¹` (Z-Y-X), eqs. 6–8 as
-/// METHOD.md corrects them: `φ` from eq. 6 with the signs fixed, then
+/// `docs/METHOD.md` corrects them: `φ` from eq. 6 with the signs fixed, then
 /// `p = q ⊗ (c¹)*`, `θ` and `ψ` from the half-angle ratios of `p`, with the
 /// sign of `q` and the `p0 = p2 = 0` branch handled. Returns `[ψ, θ, φ]`.
 ///

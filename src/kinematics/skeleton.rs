@@ -4,7 +4,7 @@
 use std::fmt;
 use std::str::FromStr;
 
-/// Left or right. `sign()` is the `s` of METHOD.md: +1 right, −1 left, so
+/// Left or right. `sign()` is the `s` of `docs/METHOD.md`: +1 right, −1 left, so
 /// that both sides read the same sign for the same motion.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
 pub enum Side {

@@ -7,63 +7,14 @@
 //!   conjugate the printed equation omits), factored as
 //!   `q_z(α) ⊗ q_x(β) ⊗ q_y(γ)` (the seed's a1b3c2 in ISB axes).
 //! - Clinical angles: `(±α, s·β, s·γ)` in degrees, `s = +1` right and `−1`
-//!   left, `−α` for the knee (see [`clinical_signs`]).
+//!   left, `−α` for the knee (see [`clinical_signs`](super::angles::clinical_signs)).
 //!
 //! The solver allocates nothing per frame.
 
-use super::rotation::{Axis, elementary, factor_zxy};
+use super::angles::{FrameAngles, SensorFrame, clinical_angles};
+use super::rotation::{Axis, elementary};
 use super::skeleton::{Joint, SEGMENTS};
-use super::{Calibration, Quat, Sequence};
-
-/// One sample of the seven sensors: `q_GS` per segment in
-/// [`SEGMENTS`](super::SEGMENTS) order; `None` is a missing sensor.
-#[derive(Clone, Copy, Debug, PartialEq, Default)]
-pub struct SensorFrame {
-    pub orientations: [Option<Quat>; 7],
-}
-
-/// A joint's clinical angles in degrees: flexion (dorsiflexion at the
-/// ankle), adduction (inversion), internal rotation.
-pub type JointAngles = [f64; 3];
-
-/// The six joints' angles of one frame, in [`Joint::ALL`] order. A joint
-/// whose parent or child sensor is missing is `None`, never zeros.
-#[derive(Clone, Copy, Debug, PartialEq, Default)]
-pub struct FrameAngles {
-    pub joints: [Option<JointAngles>; 6],
-}
-
-impl FrameAngles {
-    pub fn get(&self, joint: Joint) -> Option<JointAngles> {
-        self.joints[joint.index()]
-    }
-}
-
-/// The signs that take the factor angles `(α, β, γ)` to the clinical angles
-/// of a joint and back (each is ±1, so the map is its own inverse).
-pub const fn clinical_signs(joint: Joint) -> [f64; 3] {
-    let s = joint.side.sign();
-    [joint.kind.flexion_sign(), s, s]
-}
-
-/// Clinical angles (degrees) of a joint rotation `Θ`.
-#[inline]
-pub fn clinical_angles(joint: Joint, theta: &Quat) -> JointAngles {
-    let f = factor_zxy(theta);
-    let s = clinical_signs(joint);
-    [
-        (s[0] * f[0]).to_degrees(),
-        (s[1] * f[1]).to_degrees(),
-        (s[2] * f[2]).to_degrees(),
-    ]
-}
-
-/// The joint rotation `Θ = q_z(α) ⊗ q_x(β) ⊗ q_y(γ)` whose clinical angles
-/// (degrees) are `clinical`: the inverse of [`clinical_angles`].
-pub fn joint_rotation(joint: Joint, clinical: JointAngles) -> Quat {
-    let s = clinical_signs(joint);
-    Sequence::ZXY.compose([0, 1, 2].map(|i| (s[i] * clinical[i]).to_radians()))
-}
+use super::{Calibration, Quat};
 
 /// A calibration prepared for per-frame use.
 #[derive(Clone, Debug)]

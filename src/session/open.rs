@@ -190,6 +190,79 @@ async fn resume(
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::kinematics::{Calibration, CalibrationOptions, Quat, SensorFrame};
+    use crate::storage::DatabaseUrl;
+
+    /// A store with patient `p` calibrated and an interrupted session `s`.
+    async fn store_with_interrupted_session() -> Store {
+        let store = Store::connect(&DatabaseUrl::new("sqlite::memory:"))
+            .await
+            .unwrap();
+        store.migrate().await.unwrap();
+        // Every sensor level and lateral: the pelvis +x points forward.
+        let frame = SensorFrame {
+            orientations: [Some(Quat::identity()); 7],
+        };
+        let options = CalibrationOptions {
+            pelvis_forward_axis: "+x".parse().unwrap(),
+            ..CalibrationOptions::default()
+        };
+        let cal = Calibration::compute(&[frame; 10], &options).unwrap();
+        let stored = store.insert_calibration("p", cal, 3.0, 0).await.unwrap();
+        let record = SessionRecord {
+            session_id: "s".into(),
+            patient_id: "p".into(),
+            calibration_id: stored.calibration_id,
+            label: String::new(),
+            status: SessionStatus::Interrupted,
+            started_at_us: 0,
+            ended_at_us: Some(1),
+            state: SessionState::default(),
+        };
+        store.create_session(&record).await.unwrap();
+        store
+    }
+
+    fn resume_of(session: &str) -> OpenRequest<'_> {
+        OpenRequest {
+            patient_id: "p",
+            resume_session_id: Some(session),
+            ..OpenRequest::default()
+        }
+    }
+
+    #[tokio::test]
+    async fn a_resume_whose_calibration_cannot_be_read_leaves_the_session_resumable() {
+        let store = store_with_interrupted_session().await;
+        sqlx::query("UPDATE calibrations SET body = 'not json'")
+            .execute(store.pool())
+            .await
+            .unwrap();
+        let e = open(&store, &resume_of("s")).await.unwrap_err();
+        assert!(
+            matches!(e, OpenError::Storage(StorageError::Corrupt { .. })),
+            "{e}"
+        );
+        let s = store.get_session("s").await.unwrap().unwrap();
+        assert_eq!(s.status, SessionStatus::Interrupted);
+        assert_eq!(s.ended_at_us, Some(1));
+    }
+
+    #[tokio::test]
+    async fn a_resume_reopens_once() {
+        let store = store_with_interrupted_session().await;
+        let (record, _) = open(&store, &resume_of("s")).await.unwrap();
+        assert_eq!(record.status, SessionStatus::Open);
+        let stored = store.get_session("s").await.unwrap().unwrap();
+        assert_eq!(
+            (stored.status, stored.ended_at_us),
+            (SessionStatus::Open, None)
+        );
+        match open(&store, &resume_of("s")).await {
+            Err(OpenError::NotResumable { status, .. }) => assert_eq!(status, SessionStatus::Open),
+            other => panic!("{:?}", other.map(|(r, _)| r.status)),
+        }
+    }
 
     #[test]
     fn patient_ids_are_opaque_tokens() {

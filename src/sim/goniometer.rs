@@ -15,8 +15,8 @@
 //!   and the N-pose calibration (both hinges at 0°) aligns it.
 
 use super::{Rng, pelvis_mount};
+use crate::kinematics::angles::clinical_angles;
 use crate::kinematics::rotation::elementary;
-use crate::kinematics::solver::clinical_angles;
 use crate::kinematics::{
     Axis, Calibration, CalibrationError, CalibrationOptions, Joint, JointKind, Quat, SensorFrame,
     Side, Solver, calibration::body_frame, metrics::rmse,

@@ -14,8 +14,8 @@ mod rng;
 pub use motion::{Motion, Pose};
 pub use rng::Rng;
 
+use crate::kinematics::angles::joint_rotation;
 use crate::kinematics::rotation::elementary;
-use crate::kinematics::solver::joint_rotation;
 use crate::kinematics::{
     Axis, FrameAngles, Joint, Quat, SEGMENTS, Segment, SensorFrame, calibration,
 };

@@ -127,6 +127,12 @@ impl Store {
         }
     }
 
+    /// The pool, for tests that reach under the store.
+    #[cfg(test)]
+    pub(crate) fn pool(&self) -> &AnyPool {
+        &self.pool
+    }
+
     /// The tenant (clinic) every query of this store is confined to.
     pub fn tenant(&self) -> &str {
         &self.tenant

@@ -4,8 +4,7 @@
 //! SQLite's worker threads (sqlx runs each connection on a thread of its
 //! own) and the blocking pool (session figures) share the core with the
 //! async thread. At equal priority the scheduler lets a checkpoint's write
-//! run on for milliseconds while angle batches wait: at 1,000 streams that
-//! doubled the 99th-percentile latency. At nice 19 the async thread preempts
+//! run on for milliseconds while angle batches wait. At nice 19 the async thread preempts
 //! them as soon as it wakes, and they still progress on whatever the core
 //! has left. Linux only; elsewhere these do nothing.
 

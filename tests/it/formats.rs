@@ -8,6 +8,8 @@ use gaitq::kinematics::{AngleKind, CalibrationOptions, Joint, JointKind, Side};
 use gaitq::model::Recording;
 use gaitq::sim::{SimOptions, simulate};
 
+use std::io::Write;
+
 fn tmpdir(name: &str) -> std::path::PathBuf {
     let d = std::env::temp_dir().join(format!("gaitq-fmt-{}-{name}", std::process::id()));
     let _ = std::fs::remove_dir_all(&d);
@@ -61,7 +63,7 @@ fn xsens_folder_round_trips_across_a_counter_wrap_with_gaps() {
     }
     for matrix in [false, true] {
         let dir = tmpdir(if matrix { "mat" } else { "quat" });
-        xsens::write_folder(&dir, &rec, 100.0, 65_500, matrix).unwrap();
+        write_xsens_folder(&dir, &rec, 100.0, 65_500, matrix).unwrap();
         let (back, report) = xsens::read_folder(&dir).unwrap();
         assert_same(&rec, &back, 1e-7);
         assert_eq!(report.rate_hz, Some(100.0));
@@ -85,7 +87,7 @@ fn xsens_folder_round_trips_across_a_counter_wrap_with_gaps() {
 #[test]
 fn xsens_errors_name_file_line_and_column() {
     let dir = tmpdir("bad");
-    xsens::write_folder(&dir, &sample(), 100.0, 10, false).unwrap();
+    write_xsens_folder(&dir, &sample(), 100.0, 10, false).unwrap();
     let file = std::fs::read_dir(&dir)
         .unwrap()
         .flatten()
@@ -338,4 +340,65 @@ fn gaitq_csv_imports_through_the_same_entry() {
     assert_eq!(report.format, "gaitq-csv");
     assert_eq!(rec.len(), 720);
     assert!((report.rate_hz.unwrap() - 60.0).abs() < 0.01);
+}
+
+/// Writes a recording as an MT Manager folder, as MT Manager exports it: packet counters from `first_packet` (wrapping), a sensor
+/// missing in a frame is a skipped packet, `use_matrix` picks `Mat[i][j]`
+/// over `Quat_q*` columns, and an OpenSense mapping file names the sensors.
+fn write_xsens_folder(
+    dir: &std::path::Path,
+    rec: &Recording,
+    rate_hz: f64,
+    first_packet: u32,
+    use_matrix: bool,
+) -> std::io::Result<()> {
+    std::fs::create_dir_all(dir)?;
+    let prefix = "MT_gaitq_000";
+    let mut xml = String::from(
+        "<?xml version=\"1.0\" encoding=\"UTF-8\" ?>\n<OpenSimDocument Version=\"40000\">\n<XsensDataReaderSettings>\n",
+    );
+    xml.push_str(&format!(
+        "<trial_prefix>{prefix}</trial_prefix>\n<ExperimentalSensors>\n"
+    ));
+    for seg in gaitq::kinematics::SEGMENTS {
+        let id = format!("00B4{:04X}", 0x2200 + seg.index());
+        xml.push_str(&format!(
+            "<ExperimentalSensor name=\"_{id}\"><name_in_model>{}</name_in_model></ExperimentalSensor>\n",
+            gaitq::formats::imu_names::opensense_name(seg)
+        ));
+        let mut out = std::io::BufWriter::new(std::fs::File::create(
+            dir.join(format!("{prefix}_{id}.txt")),
+        )?);
+        writeln!(
+            out,
+            "// Start Time: Unknown\n// Update Rate: {rate_hz:.1}Hz\n// Filter Profile: human (46.1)"
+        )?;
+        let cols = if use_matrix {
+            "Mat[1][1]\tMat[2][1]\tMat[3][1]\tMat[1][2]\tMat[2][2]\tMat[3][2]\tMat[1][3]\tMat[2][3]\tMat[3][3]"
+        } else {
+            "Quat_q0\tQuat_q1\tQuat_q2\tQuat_q3"
+        };
+        writeln!(out, "PacketCounter\tSampleTimeFine\t{cols}")?;
+        for (i, f) in rec.frames.iter().enumerate() {
+            let Some(q) = f.orientations[seg.index()] else {
+                continue;
+            };
+            let packet = (u64::from(first_packet) + i as u64) % 65_536;
+            write!(out, "{packet:05}\t{}", i * 10_000)?;
+            if use_matrix {
+                let m = q.to_rotation_matrix().into_inner();
+                for c in 0..3 {
+                    for r in 0..3 {
+                        write!(out, "\t{:.9}", m[(r, c)])?;
+                    }
+                }
+            } else {
+                write!(out, "\t{:.9}\t{:.9}\t{:.9}\t{:.9}", q.w, q.i, q.j, q.k)?;
+            }
+            writeln!(out)?;
+        }
+        out.flush()?;
+    }
+    xml.push_str("</ExperimentalSensors>\n</XsensDataReaderSettings>\n</OpenSimDocument>\n");
+    std::fs::write(dir.join("myIMUMappings.xml"), xml)
 }

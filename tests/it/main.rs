@@ -2,6 +2,7 @@
 
 mod app;
 mod cli;
+mod errors;
 mod formats;
 mod gait;
 mod invariance;

@@ -1,18 +1,13 @@
-//! The N-pose calibration (seed §3.1, eqs. 9–10, as METHOD.md states it).
-//!
-//! The subject stands still; every segment frame is then assumed parallel to
-//! one body frame `B0 = q_z(ψ0) ⊗ C`, where `ψ0` is the heading of the pelvis
-//! sensor's forward axis and `C = q_x(+90°)` maps segment axes to G for a
-//! subject facing +X. Each sensor's offset is `q_SB = q̄_GS* ⊗ q_GB(cal)`,
-//! with `q_GB(cal) = B0` in the N-pose, or `B0 ⊗` the declared joint
-//! rotations along the chain when the patient holds another reference pose.
+//! Sensor-to-segment calibrations: what a calibration holds and reports,
+//! its options, and [`Calibration::compute`], the one entry point, which
+//! dispatches on the [`CalibrationMethod`] to a file of its own per method.
 
 mod n_pose;
 
 use super::Quat;
+use super::angles::{SensorFrame, joint_rotation};
 use super::rotation::{Axis, elementary};
 use super::skeleton::{Joint, Segment};
-use super::solver::{SensorFrame, joint_rotation};
 use nalgebra::{Unit, Vector3};
 use std::f64::consts::FRAC_PI_2;
 use std::fmt;

@@ -1,11 +1,18 @@
-//! The seed's static N-pose calibration (§3.1, eqs. 9–10, as METHOD.md
-//! states it): a still window, every segment parallel to one body frame.
+//! The seed's static N-pose calibration (§3.1, eqs. 9–10, as
+//! `docs/METHOD.md` states them).
+//!
+//! The subject stands still; every segment frame is then assumed parallel to
+//! one body frame `B0 = q_z(ψ0) ⊗ C`, where `ψ0` is the heading of the pelvis
+//! sensor's forward axis and `C = q_x(+90°)` maps segment axes to G for a
+//! subject facing +X. Each sensor's offset is `q_SB = q̄_GS* ⊗ q_GB(cal)`,
+//! with `q_GB(cal) = B0` in the N-pose, or `B0 ⊗` the declared joint
+//! rotations along the chain when the patient holds another reference pose.
 
 use super::{Calibration, CalibrationError, CalibrationOptions, SensorQuality, body_frame};
 use crate::kinematics::Quat;
+use crate::kinematics::angles::SensorFrame;
 use crate::kinematics::mean::markley_mean;
 use crate::kinematics::skeleton::{Joint, SEGMENTS, Segment};
-use crate::kinematics::solver::SensorFrame;
 
 /// The forward axis must be at least this far from vertical.
 const MIN_FORWARD_FROM_VERTICAL_DEG: f64 = 20.0;

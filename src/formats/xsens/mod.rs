@@ -9,128 +9,27 @@
 //! a sensor lacks is a missing frame for that sensor, and the report says
 //! how many were missing where.
 
-use super::imu_names::{any_segment, opensense_name, opensense_segment};
+mod mapping;
+
+pub use mapping::{Mapping, read_mapping};
+
 use super::{FormatError, ReadError, open};
 use crate::kinematics::rotation::unit_quaternion;
 use crate::kinematics::{Quat, SEGMENTS, Segment, SensorFrame};
 use crate::model::{ImportReport, Recording};
 use nalgebra::{Matrix3, Rotation3};
-use std::io::{BufRead, Write};
+use std::io::BufRead;
 use std::path::{Path, PathBuf};
 
 const WRAP: i64 = 65_536;
 
-/// Sensor id → segment, and the trial prefix when the mapping names one.
-pub type Mapping = (Vec<(String, Segment)>, Option<String>);
-
-fn err(file: &Path, line: usize, col: Option<&str>, msg: impl Into<String>) -> ReadError {
+pub(super) fn err(
+    file: &Path,
+    line: usize,
+    col: Option<&str>,
+    msg: impl Into<String>,
+) -> ReadError {
     FormatError::new(&file.display().to_string(), line, col, msg).into()
-}
-
-/// Sensor id → segment, and the trial prefix if the mapping names one.
-pub fn read_mapping(dir: &Path) -> Result<Mapping, ReadError> {
-    let xml = dir.join("myIMUMappings.xml");
-    if xml.exists() {
-        return read_opensense_mapping(&xml);
-    }
-    let txt = dir.join("mapping.txt");
-    if txt.exists() {
-        let mut out = Vec::new();
-        for (i, line) in open(&txt)?.lines().enumerate() {
-            let line = line.map_err(|source| ReadError::Io {
-                source_name: txt.display().to_string(),
-                source,
-            })?;
-            let line = line.split('#').next().unwrap_or("").trim();
-            if line.is_empty() {
-                continue;
-            }
-            let mut parts = line.split_whitespace();
-            let (Some(id), Some(seg), None) = (parts.next(), parts.next(), parts.next()) else {
-                return Err(err(&txt, i + 1, None, "expected `<sensor id> <segment>`"));
-            };
-            let segment = any_segment(seg).ok_or_else(|| {
-                err(
-                    &txt,
-                    i + 1,
-                    Some("segment"),
-                    format!("unknown segment `{seg}`"),
-                )
-            })?;
-            out.push((id.trim_start_matches('_').to_owned(), segment));
-        }
-        return Ok((out, None));
-    }
-    Err(err(
-        dir,
-        0,
-        None,
-        "no myIMUMappings.xml or mapping.txt: which sensor is on which segment?",
-    ))
-}
-
-fn read_opensense_mapping(path: &Path) -> Result<Mapping, ReadError> {
-    use quick_xml::events::Event;
-    let text = std::fs::read_to_string(path).map_err(|source| ReadError::Io {
-        source_name: path.display().to_string(),
-        source,
-    })?;
-    let mut reader = quick_xml::Reader::from_str(&text);
-    let line_at = |pos: u64| text[..(pos as usize).min(text.len())].matches('\n').count() + 1;
-    let (mut current, mut tag) = (None::<String>, String::new());
-    let (mut out, mut prefix) = (Vec::new(), None);
-    loop {
-        let pos = reader.buffer_position();
-        match reader.read_event() {
-            Err(e) => {
-                return Err(err(
-                    path,
-                    line_at(pos),
-                    None,
-                    format!("not well-formed XML: {e}"),
-                ));
-            }
-            Ok(Event::Eof) => break,
-            Ok(Event::Start(e)) => {
-                tag = e.name().as_ref().to_owned();
-                if tag == "ExperimentalSensor" {
-                    current = e
-                        .attributes()
-                        .flatten()
-                        .find(|a| a.key.as_ref() == "name")
-                        .map(|a| a.value.trim_start_matches('_').to_owned());
-                }
-            }
-            Ok(Event::Text(t)) => {
-                let value = t.trim().to_owned();
-                if tag == "trial_prefix" && !value.is_empty() {
-                    prefix = Some(value);
-                } else if tag == "name_in_model" && !value.is_empty() {
-                    let id = current.clone().ok_or_else(|| {
-                        err(
-                            path,
-                            line_at(pos),
-                            Some("name_in_model"),
-                            "outside an ExperimentalSensor",
-                        )
-                    })?;
-                    if let Some(seg) = opensense_segment(&value) {
-                        out.push((id, seg));
-                    }
-                }
-            }
-            Ok(Event::End(_)) => tag.clear(),
-            Ok(_) => {}
-        }
-    }
-    Ok((out, prefix))
-}
-
-/// One sensor's samples: unwrapped packet counter and orientation.
-struct SensorFile {
-    path: PathBuf,
-    rate_hz: Option<f64>,
-    samples: Vec<(i64, Quat)>,
 }
 
 fn find_file(dir: &Path, id: &str, prefix: Option<&str>) -> Result<PathBuf, ReadError> {
@@ -170,6 +69,13 @@ fn find_file(dir: &Path, id: &str, prefix: Option<&str>) -> Result<PathBuf, Read
             format!("several files for sensor {id}: name the trial prefix in the mapping"),
         )),
     }
+}
+
+/// One sensor's samples: unwrapped packet counter and orientation.
+struct SensorFile {
+    path: PathBuf,
+    rate_hz: Option<f64>,
+    samples: Vec<(i64, Quat)>,
 }
 
 fn read_sensor_file(path: &Path) -> Result<SensorFile, ReadError> {
@@ -439,66 +345,4 @@ pub fn read_folder(dir: &Path) -> Result<(Recording, ImportReport), ReadError> {
             .push(format!("ignored sensors: {}", unmapped.join(", ")));
     }
     Ok((rec, report))
-}
-
-/// Writes a recording as an MT Manager folder (for tests and for feeding
-/// other tools): packet counters from `first_packet` (wrapping), a sensor
-/// missing in a frame is a skipped packet, `use_matrix` picks `Mat[i][j]`
-/// over `Quat_q*` columns, and an OpenSense mapping file names the sensors.
-pub fn write_folder(
-    dir: &Path,
-    rec: &Recording,
-    rate_hz: f64,
-    first_packet: u32,
-    use_matrix: bool,
-) -> std::io::Result<()> {
-    std::fs::create_dir_all(dir)?;
-    let prefix = "MT_gaitq_000";
-    let mut xml = String::from(
-        "<?xml version=\"1.0\" encoding=\"UTF-8\" ?>\n<OpenSimDocument Version=\"40000\">\n<XsensDataReaderSettings>\n",
-    );
-    xml.push_str(&format!(
-        "<trial_prefix>{prefix}</trial_prefix>\n<ExperimentalSensors>\n"
-    ));
-    for seg in SEGMENTS {
-        let id = format!("00B4{:04X}", 0x2200 + seg.index());
-        xml.push_str(&format!(
-            "<ExperimentalSensor name=\"_{id}\"><name_in_model>{}</name_in_model></ExperimentalSensor>\n",
-            opensense_name(seg)
-        ));
-        let mut out = std::io::BufWriter::new(std::fs::File::create(
-            dir.join(format!("{prefix}_{id}.txt")),
-        )?);
-        writeln!(
-            out,
-            "// Start Time: Unknown\n// Update Rate: {rate_hz:.1}Hz\n// Filter Profile: human (46.1)"
-        )?;
-        let cols = if use_matrix {
-            "Mat[1][1]\tMat[2][1]\tMat[3][1]\tMat[1][2]\tMat[2][2]\tMat[3][2]\tMat[1][3]\tMat[2][3]\tMat[3][3]"
-        } else {
-            "Quat_q0\tQuat_q1\tQuat_q2\tQuat_q3"
-        };
-        writeln!(out, "PacketCounter\tSampleTimeFine\t{cols}")?;
-        for (i, f) in rec.frames.iter().enumerate() {
-            let Some(q) = f.orientations[seg.index()] else {
-                continue;
-            };
-            let packet = (u64::from(first_packet) + i as u64) % WRAP as u64;
-            write!(out, "{packet:05}\t{}", i * 10_000)?;
-            if use_matrix {
-                let m = q.to_rotation_matrix().into_inner();
-                for c in 0..3 {
-                    for r in 0..3 {
-                        write!(out, "\t{:.9}", m[(r, c)])?;
-                    }
-                }
-            } else {
-                write!(out, "\t{:.9}\t{:.9}\t{:.9}\t{:.9}", q.w, q.i, q.j, q.k)?;
-            }
-            writeln!(out)?;
-        }
-        out.flush()?;
-    }
-    xml.push_str("</ExperimentalSensors>\n</XsensDataReaderSettings>\n</OpenSimDocument>\n");
-    std::fs::write(dir.join("myIMUMappings.xml"), xml)
 }

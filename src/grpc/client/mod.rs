@@ -4,12 +4,18 @@
 //! last acknowledged `seq`, so that the server ends with every frame
 //! exactly once. Its results are this module's own types, not wire types.
 
+mod reads;
+mod views;
+
+pub use reads::{fetch_calibration, fetch_session, fetch_session_angles, stored_session};
+pub use views::{
+    AngleRange, CalibrationInfo, GaitInfo, Rejected, SessionInfo, SideGaitInfo, status_name,
+};
+
 use super::error::{Reason, reason_of};
 use super::pb::{self, gait_service_client::GaitServiceClient, joint_angles_response::Msg as Out};
 use super::{MAX_MESSAGE_BYTES, convert, requests};
-use crate::kinematics::gait::SideEvents;
-use crate::model::{AngleSeries, Recording};
-use crate::session::SessionStatus;
+use crate::model::Recording;
 use std::time::Duration;
 use tokio::sync::mpsc;
 use tokio_stream::StreamExt;
@@ -43,76 +49,6 @@ pub enum ReplayError {
     },
     #[error("gave up after {0} reconnects")]
     GaveUp(u32),
-}
-
-/// A calibration as the server stored it.
-#[derive(Clone, Debug, PartialEq)]
-pub struct CalibrationInfo {
-    pub calibration_id: String,
-    pub patient_id: String,
-    pub version: u32,
-    /// `N_POSE`, …
-    pub method: String,
-    pub heading_deg: f64,
-    pub window_frames: u32,
-    pub pelvis_forward_axis: String,
-    pub created_at: String,
-    /// Per sensor: segment, stillness in degrees, samples.
-    pub sensors: Vec<(String, f64, usize)>,
-    pub warnings: Vec<String>,
-}
-
-/// One angle's figures over a session.
-#[derive(Clone, Debug, PartialEq)]
-pub struct AngleRange {
-    pub angle: String,
-    pub min: f64,
-    pub max: f64,
-    pub mean: f64,
-    pub range_of_motion: f64,
-}
-
-/// One side's gait figures of a session.
-#[derive(Clone, Debug, Default, PartialEq)]
-pub struct SideGaitInfo {
-    pub strides: u32,
-    pub stride_time_mean_s: f64,
-    pub stride_time_cv_pct: f64,
-    pub stance_fraction: Option<f64>,
-    pub events: SideEvents,
-}
-
-#[derive(Clone, Debug, PartialEq)]
-pub struct GaitInfo {
-    pub cadence_steps_per_min: f64,
-    /// Left, right.
-    pub sides: [SideGaitInfo; 2],
-}
-
-/// A session's summary as the server keeps it.
-#[derive(Clone, Debug, PartialEq)]
-pub struct SessionInfo {
-    pub session_id: String,
-    pub patient_id: String,
-    pub calibration_id: String,
-    pub label: String,
-    /// `None` if the server sent a status this client does not know.
-    pub status: Option<SessionStatus>,
-    pub frames_accepted: u64,
-    pub frames_rejected: u64,
-    pub frames_duplicate: u64,
-    pub duration_s: f64,
-    pub angles: Vec<AngleRange>,
-    pub gait: Option<GaitInfo>,
-    /// The angle counted and the count, for a session that is not walking.
-    pub repetitions: Option<(String, u32)>,
-}
-
-/// A frame the server refused, and why.
-#[derive(Clone, Debug, PartialEq, Eq)]
-pub struct Rejected {
-    pub seq: u64,
-    pub reason: String,
 }
 
 /// What a replay produced.
@@ -313,108 +249,4 @@ async fn stream_once(
     };
     sender.abort();
     result
-}
-
-/// The stored summary of a session.
-pub async fn fetch_session(server: &str, session_id: &str) -> Result<SessionInfo, ReplayError> {
-    let mut client = connect(server).await?;
-    let s = client
-        .get_session(pb::GetSessionRequest {
-            session_id: session_id.to_owned(),
-        })
-        .await?
-        .into_inner();
-    Ok(convert::session_info(&s))
-}
-
-/// Every stored angle frame of a session, as an angle series.
-pub async fn fetch_session_angles(
-    server: &str,
-    session_id: &str,
-) -> Result<AngleSeries, ReplayError> {
-    let mut client = connect(server).await?;
-    let mut stream = client
-        .get_session_angles(pb::GetSessionAnglesRequest {
-            session_id: session_id.to_owned(),
-        })
-        .await?
-        .into_inner();
-    let mut frames = Vec::new();
-    while let Some(b) = stream.next().await {
-        frames.extend(b?.frames);
-    }
-    Ok(convert::angle_series(&frames))
-}
-
-/// A stored calibration.
-pub async fn fetch_calibration(
-    server: &str,
-    calibration_id: &str,
-) -> Result<CalibrationInfo, ReplayError> {
-    let mut client = connect(server).await?;
-    let c = client
-        .get_calibration(pb::GetCalibrationRequest {
-            calibration_id: calibration_id.to_owned(),
-        })
-        .await?
-        .into_inner();
-    Ok(convert::calibration_info(&c))
-}
-
-/// A stored session with everything its report shows: the summary, the
-/// stored frames and the calibration, fetched from `server`.
-pub async fn stored_session(
-    server: &str,
-    session_id: &str,
-) -> Result<crate::report::session::StoredSession, ReplayError> {
-    let s = fetch_session(server, session_id).await?;
-    let angles = fetch_session_angles(server, session_id).await?;
-    let cal = fetch_calibration(server, &s.calibration_id).await?;
-    let calibration = crate::report::CalibrationView {
-        headline: format!(
-            "{} version {} · {} on {} frames · heading {:.1}° · pelvis forward axis {} · created {}",
-            cal.calibration_id,
-            cal.version,
-            cal.method,
-            cal.window_frames,
-            cal.heading_deg,
-            cal.pelvis_forward_axis,
-            cal.created_at
-        ),
-        sensors: cal.sensors,
-        warnings: cal.warnings,
-    };
-    Ok(crate::report::session::StoredSession {
-        status: status_name(s.status).to_owned(),
-        origin: server.to_owned(),
-        events: s
-            .gait
-            .as_ref()
-            .map(|g| [g.sides[0].events.clone(), g.sides[1].events.clone()]),
-        repetitions: s.repetitions.as_ref().and_then(|(angle, count)| {
-            let joint: crate::kinematics::Joint =
-                angle.trim_end_matches("_flexion").parse().ok()?;
-            Some((joint, *count as usize))
-        }),
-        session_id: s.session_id,
-        label: s.label,
-        patient_id: s.patient_id,
-        calibration_id: s.calibration_id,
-        frames_accepted: s.frames_accepted,
-        frames_rejected: s.frames_rejected,
-        frames_duplicate: s.frames_duplicate,
-        duration_s: s.duration_s,
-        angles,
-        calibration,
-    })
-}
-
-/// A status as the wire spells it: `COMPLETED`, …; `?` for none.
-pub fn status_name(status: Option<SessionStatus>) -> &'static str {
-    match status {
-        Some(SessionStatus::Open) => "OPEN",
-        Some(SessionStatus::Completed) => "COMPLETED",
-        Some(SessionStatus::Interrupted) => "INTERRUPTED",
-        None => "?",
-    }
 }

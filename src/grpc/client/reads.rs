@@ -1,0 +1,100 @@
+//! The read calls: a stored session's summary, frames and calibration, and
+//! all three together for its report.
+
+use super::{CalibrationInfo, ReplayError, SessionInfo, connect, status_name};
+use crate::grpc::{convert, pb};
+use crate::model::AngleSeries;
+use crate::report::CalibrationView;
+use crate::report::session::StoredSession;
+use tokio_stream::StreamExt;
+
+/// The stored summary of a session.
+pub async fn fetch_session(server: &str, session_id: &str) -> Result<SessionInfo, ReplayError> {
+    let mut client = connect(server).await?;
+    let s = client
+        .get_session(pb::GetSessionRequest {
+            session_id: session_id.to_owned(),
+        })
+        .await?
+        .into_inner();
+    Ok(convert::session_info(&s))
+}
+
+/// Every stored angle frame of a session, as an angle series.
+pub async fn fetch_session_angles(
+    server: &str,
+    session_id: &str,
+) -> Result<AngleSeries, ReplayError> {
+    let mut client = connect(server).await?;
+    let mut stream = client
+        .get_session_angles(pb::GetSessionAnglesRequest {
+            session_id: session_id.to_owned(),
+        })
+        .await?
+        .into_inner();
+    let mut frames = Vec::new();
+    while let Some(b) = stream.next().await {
+        frames.extend(b?.frames);
+    }
+    Ok(convert::angle_series(&frames))
+}
+
+/// A stored calibration.
+pub async fn fetch_calibration(
+    server: &str,
+    calibration_id: &str,
+) -> Result<CalibrationInfo, ReplayError> {
+    let mut client = connect(server).await?;
+    let c = client
+        .get_calibration(pb::GetCalibrationRequest {
+            calibration_id: calibration_id.to_owned(),
+        })
+        .await?
+        .into_inner();
+    Ok(convert::calibration_info(&c))
+}
+
+/// A stored session with everything its report shows: the summary, the
+/// stored frames and the calibration, fetched from `server`.
+pub async fn stored_session(server: &str, session_id: &str) -> Result<StoredSession, ReplayError> {
+    let s = fetch_session(server, session_id).await?;
+    let angles = fetch_session_angles(server, session_id).await?;
+    let cal = fetch_calibration(server, &s.calibration_id).await?;
+    let calibration = CalibrationView {
+        headline: format!(
+            "{} version {} · {} on {} frames · heading {:.1}° · pelvis forward axis {} · created {}",
+            cal.calibration_id,
+            cal.version,
+            cal.method,
+            cal.window_frames,
+            cal.heading_deg,
+            cal.pelvis_forward_axis,
+            cal.created_at
+        ),
+        sensors: cal.sensors,
+        warnings: cal.warnings,
+    };
+    Ok(StoredSession {
+        status: status_name(s.status).to_owned(),
+        origin: server.to_owned(),
+        events: s
+            .gait
+            .as_ref()
+            .map(|g| [g.sides[0].events.clone(), g.sides[1].events.clone()]),
+        repetitions: s.repetitions.as_ref().and_then(|(angle, count)| {
+            let joint: crate::kinematics::Joint =
+                angle.trim_end_matches("_flexion").parse().ok()?;
+            Some((joint, *count as usize))
+        }),
+        session_id: s.session_id,
+        label: s.label,
+        patient_id: s.patient_id,
+        calibration_id: s.calibration_id,
+        frames_accepted: s.frames_accepted,
+        frames_rejected: s.frames_rejected,
+        frames_duplicate: s.frames_duplicate,
+        duration_s: s.duration_s,
+        angles,
+        calibration,
+    })
+}
