@@ -104,7 +104,8 @@ pub fn detect_events(times: &[f64], omega: &[Option<f64>]) -> SideEvents {
     sorted.sort_by(f64::total_cmp);
     let p99 = sorted[(sorted.len() as f64 * 0.99) as usize - 1];
     let threshold = 0.4 * p99;
-    let at = |i: usize| w[i].unwrap_or(f64::NAN);
+    // For ordering only: a missing sample sorts after every present one.
+    let at = |i: usize| w[i].unwrap_or(f64::INFINITY);
     let index_after = |t: f64| times.partition_point(|&x| x < t);
     // Candidate mid-swings: local maxima above the threshold. Keep the
     // tallest first and drop any within 60 % of a stride of a kept one, so
