@@ -1,11 +1,13 @@
 //! `gaitq serve` and `gaitq migrate`.
 
 use super::args::DatabaseArgs;
-use anyhow::{Context, Result};
+use anyhow::{Context, Result, bail};
 use clap::{Args, ValueEnum};
-use gaitq::grpc::{ServerConfig, serve as run_server};
+use gaitq::grpc::auth::{JwksSource, JwtConfig, JwtVerifier, exposure};
+use gaitq::grpc::{LogKey, ServerConfig, TlsConfig, serve_with_ops};
 use gaitq::storage::{DatabaseUrl, Store};
 use std::net::SocketAddr;
+use std::path::PathBuf;
 use std::time::Duration;
 
 #[derive(Clone, Copy, Debug, ValueEnum)]
@@ -33,6 +35,61 @@ pub struct ServeArgs {
     /// Seconds between saves of an open session's counts.
     #[arg(long, env = "GAITQ_CHECKPOINT_SECONDS", default_value_t = 5.0)]
     pub checkpoint_seconds: f64,
+    #[command(flatten)]
+    pub security: SecurityArgs,
+}
+
+/// TLS, authentication and what logs may say.
+#[derive(Debug, Args)]
+pub struct SecurityArgs {
+    /// The server's certificate chain (PEM); serves gRPC over TLS, with --tls-key.
+    #[arg(long, env = "GAITQ_TLS_CERT", requires = "tls_key", value_name = "PEM")]
+    pub tls_cert: Option<PathBuf>,
+    /// The server's private key (PEM).
+    #[arg(long, env = "GAITQ_TLS_KEY", requires = "tls_cert", value_name = "PEM")]
+    pub tls_key: Option<PathBuf>,
+    /// Verify client certificates against this CA (PEM); a gateway's SPIFFE id names its clinic.
+    #[arg(
+        long,
+        env = "GAITQ_CLIENT_CA",
+        requires = "tls_cert",
+        value_name = "PEM"
+    )]
+    pub client_ca: Option<PathBuf>,
+    /// Refuse connections without a client certificate.
+    #[arg(long, env = "GAITQ_REQUIRE_CLIENT_CERT", requires = "client_ca")]
+    pub require_client_cert: bool,
+    /// Also serve grpc.health.v1 alone, in plaintext, here (for the kubelet's probes).
+    #[arg(long, env = "GAITQ_OPS_LISTEN", value_name = "ADDR")]
+    pub ops_listen: Option<SocketAddr>,
+    /// Bearer tokens: the JWKS document with the keys that sign them (reloaded when it changes).
+    #[arg(long, env = "GAITQ_JWKS_FILE", value_name = "PATH")]
+    pub jwks_file: Option<PathBuf>,
+    /// Bearer tokens: a JWKS URL, fetched at start and every five minutes.
+    #[arg(long, env = "GAITQ_JWKS_URL", value_name = "URL")]
+    pub jwks_url: Option<String>,
+    /// The tokens' required `iss`.
+    #[arg(long, env = "GAITQ_JWT_ISSUER", value_name = "ISS")]
+    pub jwt_issuer: Option<String>,
+    /// The tokens' required `aud`.
+    #[arg(
+        long,
+        env = "GAITQ_JWT_AUDIENCE",
+        default_value = "gaitq",
+        value_name = "AUD"
+    )]
+    pub jwt_audience: String,
+    /// Key of the patient references in logs (a keyed hash; without it, logs carry none).
+    #[arg(
+        long,
+        env = "GAITQ_LOG_KEY",
+        value_name = "SECRET",
+        hide_env_values = true
+    )]
+    pub log_key: Option<String>,
+    /// Listen on a non-loopback address without TLS or without authentication anyway.
+    #[arg(long, env = "GAITQ_INSECURE")]
+    pub insecure: bool,
 }
 
 pub fn init_logging(format: LogFormat) {
@@ -68,20 +125,74 @@ pub fn serve(args: ServeArgs) -> Result<()> {
         Duration::try_from_secs_f64(s)
             .with_context(|| format!("--{name} must be a non-negative number of seconds"))
     };
-    let config = ServerConfig {
+    let sec = &args.security;
+    let read = |p: &PathBuf| std::fs::read(p).with_context(|| format!("reading {}", p.display()));
+    let tls = match (&sec.tls_cert, &sec.tls_key) {
+        (Some(cert), Some(key)) => Some(TlsConfig {
+            cert_pem: read(cert)?,
+            key_pem: read(key)?,
+            client_ca_pem: sec.client_ca.as_ref().map(read).transpose()?,
+            require_client_cert: sec.require_client_cert,
+        }),
+        _ => None,
+    };
+    let mut sources = Vec::new();
+    sources.extend(sec.jwks_file.clone().map(JwksSource::File));
+    sources.extend(sec.jwks_url.clone().map(JwksSource::Url));
+    if !sources.is_empty() && sec.jwt_issuer.is_none() {
+        bail!(
+            "--jwt-issuer is required with --jwks-file or --jwks-url: every token's issuer is checked"
+        );
+    }
+    let authenticated = !sources.is_empty() || sec.client_ca.is_some();
+    match exposure(args.listen, tls.is_some(), authenticated, sec.insecure) {
+        Ok(Some(warning)) => tracing::warn!("{warning}"),
+        Ok(None) => {}
+        Err(refusal) => bail!("{refusal}"),
+    }
+    let mut config = ServerConfig {
         max_batch_frames: args.max_batch_frames.max(1),
         drain: seconds(args.drain_seconds, "drain-seconds")?,
         checkpoint_interval: seconds(args.checkpoint_seconds, "checkpoint-seconds")?,
+        tls,
+        log_key: sec.log_key.as_deref().map(LogKey::new),
         ..ServerConfig::default()
     };
     runtime()?.block_on(async move {
+        if !sources.is_empty() {
+            let jwt = JwtVerifier::start(JwtConfig {
+                sources,
+                issuer: sec.jwt_issuer.clone().unwrap_or_default(),
+                audience: sec.jwt_audience.clone(),
+            })
+            .await
+            .map_err(anyhow::Error::msg)
+            .context("loading the JWKS")?;
+            config.auth.jwt = Some(jwt);
+        }
+        config.auth.client_certificates = sec.client_ca.is_some();
         let store = open_store(&args.database.database).await?;
         let listener = tokio::net::TcpListener::bind(args.listen)
             .await
             .with_context(|| format!("listening on {}", args.listen))?;
-        tracing::info!(listen = %args.listen, database = %args.database.database, "starting");
+        let ops = match sec.ops_listen {
+            Some(addr) => Some(
+                tokio::net::TcpListener::bind(addr)
+                    .await
+                    .with_context(|| format!("listening on {addr} (ops)"))?,
+            ),
+            None => None,
+        };
+        tracing::info!(
+            listen = %args.listen,
+            database = %args.database.database,
+            tls = config.tls.is_some(),
+            tokens = config.auth.jwt.is_some(),
+            client_certificates = config.auth.client_certificates,
+            "starting"
+        );
         let shutdown = shutdown_signal()?;
-        run_server(listener, store.clone(), config, shutdown).await?;
+        serve_with_ops(listener, ops, store.clone(), config, shutdown).await?;
         store.close().await;
         Ok(())
     })

@@ -2,6 +2,8 @@
 //! calibration window's frames; the calibration is computed when the client
 //! half-closes, stored as the patient's next version, and returned.
 
+use super::auth::Scope;
+use super::context::Access;
 use super::context::Context;
 use super::convert;
 use super::error::ServiceError;
@@ -11,21 +13,37 @@ use super::pb;
 use crate::kinematics::{Calibration, CalibrationMethod, CalibrationOptions, ForwardAxis};
 use crate::session::open::validate_patient_id;
 use crate::session::{Admission, FrameGate, RawFrame};
+use crate::storage::{Action, AuditEvent};
 use tonic::{Request, Response, Status, Streaming};
 use tracing::info;
 
-#[tracing::instrument(skip_all, fields(rpc = "Calibrate", patient_id = tracing::field::Empty, calibration_id = tracing::field::Empty))]
+#[tracing::instrument(skip_all, fields(rpc = "Calibrate", patient_ref = tracing::field::Empty, calibration_id = tracing::field::Empty))]
 pub(super) async fn calibrate(
     svc: &Context,
     request: Request<Streaming<pb::CalibrateRequest>>,
 ) -> Result<Response<pb::CalibrateResponse>, Status> {
+    let access = svc
+        .authorize(&request, "Calibrate", Action::Create, Scope::Stream)
+        .await?;
+    let mut event = access.event();
+    let result = calibrate_stream(svc, &access, request.into_inner(), &mut event).await;
+    access.finish(event, true, result).await.map(Response::new)
+}
+
+/// The stream after the caller is authorized; the calibration is stored
+/// with `event` as its audit row.
+async fn calibrate_stream(
+    svc: &Context,
+    access: &Access,
+    mut inbound: Streaming<pb::CalibrateRequest>,
+    event: &mut AuditEvent,
+) -> Result<pb::CalibrateResponse, Status> {
     let _guard = svc.lifecycle.admit()?;
-    let store = svc.store_for(&request);
-    let mut inbound = request.into_inner();
     let start = first_start(&mut inbound).await?;
+    event.patient_id = start.patient_id.clone();
     validate_patient_id(&start.patient_id)
         .map_err(|m| ServiceError::invalid("start.patient_id", m))?;
-    tracing::Span::current().record("patient_id", start.patient_id.as_str());
+    access.record_patient(&start.patient_id);
     let options = calibration_options(&start)?;
 
     let mut gate = FrameGate::default();
@@ -67,15 +85,18 @@ pub(super) async fn calibrate(
             "{rejected} frames were rejected and left out (first: {first})"
         ));
     }
-    let stored = store
+    let stored = access
+        .store
         .insert_calibration(
             &start.patient_id,
             calibration,
             options.stillness_limit_deg,
             rejected,
+            Some(&*event),
         )
         .await
         .map_err(ServiceError::from)?;
+    event.calibration_id = stored.calibration_id.clone();
     tracing::Span::current().record("calibration_id", stored.calibration_id.as_str());
     info!(
         version = stored.version,
@@ -83,9 +104,9 @@ pub(super) async fn calibrate(
         rejected,
         "calibration stored"
     );
-    Ok(Response::new(pb::CalibrateResponse {
+    Ok(pb::CalibrateResponse {
         calibration: Some(convert::calibration(&stored)),
-    }))
+    })
 }
 
 /// The options a `CalibrationStart` asks for; unset fields take defaults.

@@ -1,10 +1,14 @@
-//! What every handler shares, and the one place a request's store is chosen.
+//! What every handler shares, and the one place a request's caller is
+//! checked and its store chosen ([`Context::authorize`]).
 
+use super::auth::{AuthConfig, Authentication, Principal, Refusal, Scope};
+use super::error::{ServiceError, reason_of};
 use super::lifecycle::Lifecycle;
 use crate::session::Sessions;
-use crate::storage::Store;
+use crate::storage::{Action, AuditEvent, Store};
+use crate::sys::clock::now_us;
 use std::time::Duration;
-use tonic::Request;
+use tonic::{Request, Status};
 
 /// Limits and timings of the service.
 #[derive(Clone, Debug)]
@@ -17,6 +21,32 @@ pub struct ServerConfig {
     pub drain: Duration,
     /// How often an open session's counts are saved while it streams.
     pub checkpoint_interval: Duration,
+    /// How callers authenticate; the default is none (loopback only).
+    pub auth: AuthConfig,
+    /// TLS for the gRPC port; `None`: plaintext.
+    pub tls: Option<TlsConfig>,
+    /// The key of the patient references in logs.
+    pub log_key: Option<LogKey>,
+}
+
+/// The server's certificate and key, and the CA of the client
+/// certificates it accepts (PEM).
+#[derive(Clone)]
+pub struct TlsConfig {
+    pub cert_pem: Vec<u8>,
+    pub key_pem: Vec<u8>,
+    pub client_ca_pem: Option<Vec<u8>>,
+    /// Refuse connections without a client certificate.
+    pub require_client_cert: bool,
+}
+
+impl std::fmt::Debug for TlsConfig {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("TlsConfig")
+            .field("client_ca", &self.client_ca_pem.is_some())
+            .field("require_client_cert", &self.require_client_cert)
+            .finish_non_exhaustive()
+    }
 }
 
 impl Default for ServerConfig {
@@ -26,18 +56,15 @@ impl Default for ServerConfig {
             max_calibration_frames: 60_000,
             drain: Duration::from_secs(3),
             checkpoint_interval: Duration::from_secs(5),
+            auth: AuthConfig::default(),
+            tls: None,
+            log_key: None,
         }
     }
 }
 
-/// The tenant (clinic) a request acts for, set on the request's extensions
-/// by whatever authenticated it. A request without one is the default
-/// tenant's: the server has no authentication yet.
-#[derive(Clone, Debug, PartialEq, Eq)]
-pub struct Tenant(pub String);
-
-/// What every handler shares: the store, the live sessions, the limits
-/// and the server's lifecycle.
+/// What every handler shares: the store, the live sessions, the limits,
+/// the server's lifecycle and the key that hides patient ids in logs.
 pub struct Context {
     store: Store,
     pub sessions: Sessions,
@@ -56,32 +83,178 @@ impl Context {
         }
     }
 
-    /// The store a request may use: its tenant's. Every handler gets its
-    /// store here and nowhere else.
-    pub fn store_for<T>(&self, request: &Request<T>) -> Store {
-        match request.extensions().get::<Tenant>() {
-            Some(Tenant(t)) => self.store.for_tenant(t.as_str()),
-            None => self.store.clone(),
+    /// Lets a request go ahead if its caller is authenticated and holds
+    /// `scope`: the one place a handler gets its store (its caller's
+    /// clinic's). A refusal is audited, then answered: `UNAUTHENTICATED`
+    /// without a valid identity, `PERMISSION_DENIED` without the scope.
+    pub async fn authorize<T>(
+        &self,
+        request: &Request<T>,
+        rpc: &'static str,
+        action: Action,
+        scope: Scope,
+    ) -> Result<Access, Status> {
+        let found = request
+            .extensions()
+            .get::<Authentication>()
+            .cloned()
+            .unwrap_or(Authentication::Refused(Refusal::NoCredentials));
+        let mut event = AuditEvent {
+            tenant_id: String::new(),
+            event_id: String::new(),
+            recorded_at_us: 0,
+            actor_kind: "none".into(),
+            actor_id: String::new(),
+            client_addr: request
+                .remote_addr()
+                .map(|a| a.to_string())
+                .unwrap_or_default(),
+            rpc: rpc.to_owned(),
+            action,
+            patient_id: String::new(),
+            session_id: String::new(),
+            calibration_id: String::new(),
+            outcome: 0,
+            reason: String::new(),
+        };
+        let principal = match found {
+            Authentication::Refused(refusal) => {
+                let e = ServiceError::Unauthenticated(refusal);
+                return Err(self.refuse(event, e).await);
+            }
+            Authentication::Authenticated(p) => p,
+        };
+        event.tenant_id = principal.tenant.clone();
+        event.actor_kind = principal.kind.as_str().to_owned();
+        event.actor_id = principal.actor_id.clone();
+        if !principal.allows(scope) {
+            return Err(self
+                .refuse(event, ServiceError::PermissionDenied(scope))
+                .await);
         }
+        Ok(Access {
+            store: self.store.for_tenant(principal.tenant.as_str()),
+            principal,
+            template: event,
+            log_key: self.config.log_key.clone(),
+        })
+    }
+
+    async fn refuse(&self, mut event: AuditEvent, e: ServiceError) -> Status {
+        let status: Status = e.into();
+        stamp(&mut event);
+        event.outcome = status.code() as i32;
+        event.reason = reason_of(&status).unwrap_or_default();
+        if let Err(e) = self.store.append_audit(&event).await {
+            tracing::error!(error = %e, rpc = %event.rpc, "the audit row of a refused call was not written");
+        }
+        status
+    }
+}
+
+/// A call that may go ahead: its caller, the store of the caller's clinic,
+/// and the audit row its outcome will fill.
+pub struct Access {
+    pub store: Store,
+    pub principal: Principal,
+    template: AuditEvent,
+    log_key: Option<LogKey>,
+}
+
+impl Access {
+    /// A new audit row for this call (ids to be filled in by the handler).
+    pub fn event(&self) -> AuditEvent {
+        let mut e = self.template.clone();
+        stamp(&mut e);
+        e
+    }
+
+    /// A keyed hash of a patient id for logs (never the id itself); `None`
+    /// without a `--log-key`.
+    pub fn patient_ref(&self, patient_id: &str) -> Option<String> {
+        let key = self.log_key.as_ref()?;
+        Some(key.patient_ref(&self.principal.tenant, patient_id))
+    }
+
+    /// Records `patient_ref` on the current span, when there is a key.
+    pub fn record_patient(&self, patient_id: &str) {
+        if let Some(r) = self.patient_ref(patient_id) {
+            tracing::Span::current().record("patient_ref", r.as_str());
+        }
+    }
+
+    /// Ends a call: unless its row went in with the data (`written`), the
+    /// audit row is written with the outcome first, and the answer goes out
+    /// only if it was (else `UNAVAILABLE`).
+    pub async fn finish<R>(
+        &self,
+        mut event: AuditEvent,
+        written: bool,
+        result: Result<R, Status>,
+    ) -> Result<R, Status> {
+        if written && result.is_ok() {
+            return result;
+        }
+        if let Err(s) = &result {
+            event.outcome = s.code() as i32;
+            event.reason = reason_of(s).unwrap_or_else(|| s.message().to_owned());
+        }
+        match self.store.append_audit(&event).await {
+            Ok(()) => result,
+            Err(e) => {
+                tracing::error!(error = %e, rpc = %event.rpc, "audit row not written; the call fails");
+                Err(ServiceError::audit_unavailable().into())
+            }
+        }
+    }
+}
+
+fn stamp(e: &mut AuditEvent) {
+    e.event_id = uuid::Uuid::new_v4().to_string();
+    e.recorded_at_us = now_us();
+}
+
+/// The key of the patient references in logs: `HMAC-SHA256(key, tenant |
+/// patient id)`, the first 16 hex digits.
+#[derive(Clone)]
+pub struct LogKey(Vec<u8>);
+
+impl LogKey {
+    pub fn new(key: impl Into<Vec<u8>>) -> LogKey {
+        LogKey(key.into())
+    }
+
+    pub fn patient_ref(&self, tenant: &str, patient_id: &str) -> String {
+        use hmac::{Hmac, Mac};
+        let mut mac =
+            Hmac::<sha2::Sha256>::new_from_slice(&self.0).expect("HMAC takes a key of any length");
+        mac.update(tenant.as_bytes());
+        mac.update(b"|");
+        mac.update(patient_id.as_bytes());
+        let bytes = mac.finalize().into_bytes();
+        bytes[..8].iter().map(|b| format!("{b:02x}")).collect()
+    }
+}
+
+impl std::fmt::Debug for LogKey {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str("LogKey(***)")
     }
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::storage::{DEFAULT_TENANT, DatabaseUrl};
 
-    #[tokio::test]
-    async fn a_request_gets_the_store_of_its_tenant() {
-        let store = Store::connect(&DatabaseUrl::new("sqlite::memory:"))
-            .await
-            .unwrap();
-        let (lifecycle, _control) = Lifecycle::new();
-        let svc = Context::new(store, ServerConfig::default(), lifecycle);
-        let plain = Request::new(());
-        assert_eq!(svc.store_for(&plain).tenant(), DEFAULT_TENANT);
-        let mut tagged = Request::new(());
-        tagged.extensions_mut().insert(Tenant("clinic-a".into()));
-        assert_eq!(svc.store_for(&tagged).tenant(), "clinic-a");
+    #[test]
+    fn patient_refs_are_keyed_and_per_clinic() {
+        let k = LogKey::new("k1");
+        let a = k.patient_ref("clinic-a", "PT-1");
+        assert_eq!(a.len(), 16);
+        assert_eq!(a, LogKey::new("k1").patient_ref("clinic-a", "PT-1"));
+        assert_ne!(a, LogKey::new("k2").patient_ref("clinic-a", "PT-1"));
+        assert_ne!(a, k.patient_ref("clinic-b", "PT-1"));
+        assert!(!a.contains("PT"));
+        assert_eq!(format!("{k:?}"), "LogKey(***)");
     }
 }

@@ -6,6 +6,7 @@
 //! `google.rpc.BadRequest` field violation, and an `UNAVAILABLE` a
 //! `google.rpc.RetryInfo`. Clients branch on the reason, never on the text.
 
+use super::auth::{Refusal, Scope};
 use crate::kinematics::CalibrationError;
 use crate::session::open::OpenError;
 use crate::storage::StorageError;
@@ -43,6 +44,12 @@ pub enum Reason {
     ShuttingDown,
     /// The database failed; the server log has the details.
     StorageFailure,
+    /// The call carries no valid identity; says why (`TOKEN_EXPIRED`, …).
+    Unauthenticated(Refusal),
+    /// The caller lacks the scope the call needs.
+    MissingScope,
+    /// The call's audit row could not be written, so it was not answered.
+    AuditUnavailable,
 }
 
 impl Reason {
@@ -60,6 +67,9 @@ impl Reason {
             Reason::TooManyFrames => "TOO_MANY_FRAMES",
             Reason::ShuttingDown => "SHUTTING_DOWN",
             Reason::StorageFailure => "STORAGE_FAILURE",
+            Reason::Unauthenticated(r) => r.as_str(),
+            Reason::MissingScope => "MISSING_SCOPE",
+            Reason::AuditUnavailable => "AUDIT_UNAVAILABLE",
         }
     }
 }
@@ -80,6 +90,10 @@ pub enum ServiceError {
     },
     #[error("{message}")]
     Unavailable { reason: Reason, message: String },
+    #[error("the call carries no valid credentials ({})", .0.as_str())]
+    Unauthenticated(Refusal),
+    #[error("the caller lacks the scope {}", .0.as_str())]
+    PermissionDenied(Scope),
     #[error(transparent)]
     Storage(#[from] StorageError),
 }
@@ -139,6 +153,13 @@ impl ServiceError {
         ServiceError::Unavailable {
             reason: Reason::ShuttingDown,
             message: message.into(),
+        }
+    }
+
+    pub fn audit_unavailable() -> Self {
+        ServiceError::Unavailable {
+            reason: Reason::AuditUnavailable,
+            message: "the audit log cannot be written; retry later".into(),
         }
     }
 
@@ -229,6 +250,16 @@ impl From<ServiceError> for Status {
                 details.set_retry_info(Some(RETRY_AFTER));
                 Status::with_error_details(Code::Unavailable, message, details)
             }
+            ServiceError::Unauthenticated(r) => Status::with_error_details(
+                Code::Unauthenticated,
+                ServiceError::Unauthenticated(r).to_string(),
+                info(Reason::Unauthenticated(r), ""),
+            ),
+            ServiceError::PermissionDenied(scope) => Status::with_error_details(
+                Code::PermissionDenied,
+                ServiceError::PermissionDenied(scope).to_string(),
+                info(Reason::MissingScope, ""),
+            ),
             ServiceError::Storage(inner) => {
                 // The cause chain goes to the log, not to the client.
                 tracing::error!(error = %inner, source = ?std::error::Error::source(&inner), "storage failure");

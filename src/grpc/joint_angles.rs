@@ -10,6 +10,8 @@
 //! `interrupted` in the background. Final saves run in their own task, so a
 //! drop in the middle of one cannot cut it short.
 
+use super::auth::Scope;
+use super::context::Access;
 use super::context::Context;
 use super::convert;
 use super::error::ServiceError;
@@ -18,7 +20,7 @@ use super::lifecycle::{SHUTDOWN_MESSAGE, StreamGuard};
 use super::pb;
 use crate::session::open::{OpenRequest, open};
 use crate::session::{Ingested, Live, RawFrame, SessionRecord, SessionStatus};
-use crate::storage::StorageError;
+use crate::storage::{Action, AuditEvent, StorageError};
 use std::pin::Pin;
 use tonic::{Request, Response, Status, Streaming};
 use tracing::{info, warn};
@@ -27,32 +29,65 @@ pub type JointAnglesResponses = Pin<
     Box<dyn tokio_stream::Stream<Item = Result<pb::JointAnglesResponse, Status>> + Send + 'static>,
 >;
 
-#[tracing::instrument(skip_all, fields(rpc = "ComputeJointAngles", patient_id = tracing::field::Empty, session_id = tracing::field::Empty, calibration_id = tracing::field::Empty))]
+#[tracing::instrument(skip_all, fields(rpc = "ComputeJointAngles", patient_ref = tracing::field::Empty, session_id = tracing::field::Empty, calibration_id = tracing::field::Empty))]
 pub(super) async fn compute_joint_angles(
     svc: &Context,
     request: Request<Streaming<pb::JointAnglesRequest>>,
 ) -> Result<Response<JointAnglesResponses>, Status> {
+    let access = svc
+        .authorize(
+            &request,
+            "ComputeJointAngles",
+            Action::Create,
+            Scope::Stream,
+        )
+        .await?;
+    let mut event = access.event();
+    let opened = open_session(svc, &access, request.into_inner(), &mut event).await;
+    // The open row went in with the session; a refused open gets its own.
+    let state = access.finish(event, true, opened).await?;
+    Ok(Response::new(Box::pin(responses(state))))
+}
+
+/// The `start`, then the session it opens or resumes, with its audit row.
+async fn open_session(
+    svc: &Context,
+    access: &Access,
+    mut inbound: Streaming<pb::JointAnglesRequest>,
+    event: &mut AuditEvent,
+) -> Result<State, Status> {
     let guard = svc.lifecycle.admit()?;
-    let store = svc.store_for(&request);
-    let mut inbound = request.into_inner();
     let start = first_start(&mut inbound).await?;
+    event.patient_id = start.patient_id.clone();
+    if start.resume_session_id.is_some() {
+        event.action = Action::Update;
+    }
     let span = tracing::Span::current();
-    span.record("patient_id", start.patient_id.as_str());
     let (record, solver) = open(
-        &store,
+        &access.store,
         &OpenRequest {
             patient_id: &start.patient_id,
             label: &start.label,
             calibration_id: start.calibration_id.as_deref(),
             resume_session_id: start.resume_session_id.as_deref(),
         },
+        Some(&*event),
     )
     .await
     .map_err(|e| ServiceError::from_open(e, "start."))?;
+    access.record_patient(&record.patient_id);
+    event.session_id = record.session_id.clone();
+    event.calibration_id = record.calibration_id.clone();
     span.record("session_id", record.session_id.as_str());
     span.record("calibration_id", record.calibration_id.as_str());
     info!(resumed = start.resume_session_id.is_some(), "session open");
-    let live = svc.sessions.live(store, record, solver, span);
+    let live = svc.sessions.live(
+        access.store.clone(),
+        record,
+        solver,
+        span,
+        Some(event.clone()),
+    );
     let state = State {
         slot: Slot(Some(Open {
             live: Box::new(live),
@@ -62,7 +97,7 @@ pub(super) async fn compute_joint_angles(
         stopped: Box::pin(svc.lifecycle.stopped()),
         batches: Batches::new(svc.config.max_batch_frames),
     };
-    Ok(Response::new(Box::pin(responses(state))))
+    Ok(state)
 }
 
 /// A session being streamed, and the count that keeps the server from

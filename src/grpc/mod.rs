@@ -18,6 +18,7 @@ pub mod pb {
 }
 
 mod align;
+pub mod auth;
 mod calibrate;
 pub mod client;
 pub mod codec;
@@ -33,9 +34,9 @@ pub mod requests;
 mod server;
 mod service;
 
-pub use context::{ServerConfig, Tenant};
+pub use context::{LogKey, ServerConfig, TlsConfig};
 pub use error::{ERROR_DOMAIN, Reason, ServiceError, reason_of};
-pub use server::{ServeError, serve};
+pub use server::{ServeError, install_crypto_provider, serve, serve_with_ops};
 
 /// The largest message either side decodes (a long stored session's
 /// angles, a calibration window).

@@ -1,155 +1,285 @@
-//! The unary RPCs: registering a patient, and reading calibrations and
-//! sessions, with one way of paging through lists.
+//! The unary RPCs: registering a patient, reading calibrations, sessions
+//! and the audit log, with one way of paging through lists. Each is
+//! authorized first and audited before its answer goes out.
 
+use super::auth::Scope;
+use super::context::{Access, Context};
 use super::convert;
 use super::error::{Reason, ServiceError};
 use super::pb;
 use crate::session::open::{known_patient, validate_patient_id};
-use crate::storage::{Cursor, Store};
-use crate::sys::clock::rfc3339;
-use tonic::{Response, Status};
+use crate::storage::{Action, AuditEvent, AuditFilter, Cursor};
+use crate::sys::clock::{parse_rfc3339, rfc3339};
+use tonic::{Request, Response, Status};
 
 /// Frames per message of `GetSessionAngles`.
 const ANGLE_BATCH_FRAMES: usize = 1000;
 
 pub type SessionAngles = tokio_stream::Iter<std::vec::IntoIter<Result<pb::AngleBatch, Status>>>;
 
-#[tracing::instrument(skip_all, fields(rpc = "RegisterPatient", patient_id = %r.patient_id))]
+#[tracing::instrument(skip_all, fields(rpc = "RegisterPatient", patient_ref = tracing::field::Empty))]
 pub(super) async fn register_patient(
-    store: &Store,
-    r: pb::RegisterPatientRequest,
+    ctx: &Context,
+    request: Request<pb::RegisterPatientRequest>,
 ) -> Result<Response<pb::Patient>, Status> {
-    validate_patient_id(&r.patient_id).map_err(|m| ServiceError::invalid("patient_id", m))?;
-    let created = store
-        .register_patient(&r.patient_id)
+    let access = ctx
+        .authorize(
+            &request,
+            "RegisterPatient",
+            Action::Create,
+            Scope::PatientsWrite,
+        )
+        .await?;
+    let r = request.into_inner();
+    let mut event = access.event();
+    event.patient_id = r.patient_id.clone();
+    access.record_patient(&r.patient_id);
+    let result = async {
+        validate_patient_id(&r.patient_id).map_err(|m| ServiceError::invalid("patient_id", m))?;
+        let created = access
+            .store
+            .register_patient(&r.patient_id, Some(&event))
+            .await?;
+        Ok::<_, ServiceError>(pb::Patient {
+            patient_id: r.patient_id.clone(),
+            created_at: rfc3339(created),
+        })
+    }
+    .await;
+    access
+        .finish(event, true, result.map_err(Status::from))
         .await
-        .map_err(ServiceError::from)?;
-    Ok(Response::new(pb::Patient {
-        patient_id: r.patient_id,
-        created_at: rfc3339(created),
-    }))
+        .map(Response::new)
 }
 
-#[tracing::instrument(skip_all, fields(rpc = "GetCalibration", calibration_id = %r.calibration_id, patient_id = tracing::field::Empty))]
+#[tracing::instrument(skip_all, fields(rpc = "GetCalibration", calibration_id = %request.get_ref().calibration_id, patient_ref = tracing::field::Empty))]
 pub(super) async fn get_calibration(
-    store: &Store,
-    r: pb::GetCalibrationRequest,
+    ctx: &Context,
+    request: Request<pb::GetCalibrationRequest>,
 ) -> Result<Response<pb::Calibration>, Status> {
-    let id = required("calibration_id", &r.calibration_id)?;
-    let c = store
-        .get_calibration(id)
-        .await
-        .map_err(ServiceError::from)?
-        .ok_or_else(|| {
+    let access = ctx
+        .authorize(&request, "GetCalibration", Action::Read, Scope::Read)
+        .await?;
+    let r = request.into_inner();
+    let mut event = access.event();
+    event.calibration_id = r.calibration_id.clone();
+    let result = async {
+        let id = required("calibration_id", &r.calibration_id)?;
+        let c = access.store.get_calibration(id).await?.ok_or_else(|| {
             ServiceError::not_found(
                 Reason::CalibrationNotFound,
                 "calibration_id",
                 format!("no calibration `{id}`"),
             )
         })?;
-    tracing::Span::current().record("patient_id", c.patient_id.as_str());
-    Ok(Response::new(convert::calibration(&c)))
+        event.patient_id = c.patient_id.clone();
+        access.record_patient(&c.patient_id);
+        Ok::<_, ServiceError>(convert::calibration(&c))
+    }
+    .await;
+    access
+        .finish(event, false, result.map_err(Status::from))
+        .await
+        .map(Response::new)
 }
 
-#[tracing::instrument(skip_all, fields(rpc = "ListCalibrations", patient_id = %r.patient_id))]
+#[tracing::instrument(skip_all, fields(rpc = "ListCalibrations", patient_ref = tracing::field::Empty))]
 pub(super) async fn list_calibrations(
-    store: &Store,
-    r: pb::ListCalibrationsRequest,
+    ctx: &Context,
+    request: Request<pb::ListCalibrationsRequest>,
 ) -> Result<Response<pb::ListCalibrationsResponse>, Status> {
-    known_patient(store, &r.patient_id)
-        .await
-        .map_err(|e| ServiceError::from_open(e, ""))?;
-    let page = Page::new(&r.page_token, r.page_size, |t| {
-        t.strip_prefix('v')?.parse().ok().map(Cursor::Version)
-    })?;
-    let rows = store
-        .list_calibrations(&r.patient_id, page.limit + 1, page.cursor.as_ref())
-        .await
-        .map_err(ServiceError::from)?;
-    let (rows, next_page_token) = page.cut(rows, |c| format!("v{}", c.version));
-    Ok(Response::new(pb::ListCalibrationsResponse {
-        calibrations: rows.iter().map(convert::calibration).collect(),
-        next_page_token,
-    }))
-}
-
-#[tracing::instrument(skip_all, fields(rpc = "GetSession", session_id = %r.session_id, patient_id = tracing::field::Empty, calibration_id = tracing::field::Empty))]
-pub(super) async fn get_session(
-    store: &Store,
-    r: pb::GetSessionRequest,
-) -> Result<Response<pb::SessionSummary>, Status> {
-    let s = existing_session(store, &r.session_id).await?;
-    Ok(Response::new(convert::session_summary(&s)))
-}
-
-#[tracing::instrument(skip_all, fields(rpc = "GetSessionAngles", session_id = %r.session_id, patient_id = tracing::field::Empty, calibration_id = tracing::field::Empty))]
-pub(super) async fn get_session_angles(
-    store: &Store,
-    r: pb::GetSessionAnglesRequest,
-) -> Result<Response<SessionAngles>, Status> {
-    let s = existing_session(store, &r.session_id).await?;
-    let frames = store
-        .load_frames(&s.session_id)
-        .await
-        .map_err(ServiceError::from)?;
-    let batches: Vec<Result<pb::AngleBatch, Status>> = frames
-        .chunks(ANGLE_BATCH_FRAMES)
-        .enumerate()
-        .map(|(i, c)| {
-            Ok(pb::AngleBatch {
-                frames: c.iter().map(convert::stored_angle_frame).collect(),
-                session_id: if i == 0 {
-                    s.session_id.clone()
-                } else {
-                    String::new()
-                },
-                ..Default::default()
-            })
+    let access = ctx
+        .authorize(&request, "ListCalibrations", Action::Read, Scope::Read)
+        .await?;
+    let r = request.into_inner();
+    let mut event = access.event();
+    event.patient_id = r.patient_id.clone();
+    access.record_patient(&r.patient_id);
+    let store = &access.store;
+    let result = async {
+        known_patient(store, &r.patient_id)
+            .await
+            .map_err(|e| ServiceError::from_open(e, ""))?;
+        let page = Page::new(&r.page_token, r.page_size, |t| {
+            t.strip_prefix('v')?.parse().ok().map(Cursor::Version)
+        })?;
+        let rows = store
+            .list_calibrations(&r.patient_id, page.limit + 1, page.cursor.as_ref())
+            .await?;
+        let (rows, next_page_token) = page.cut(rows, |c| format!("v{}", c.version));
+        Ok::<_, ServiceError>(pb::ListCalibrationsResponse {
+            calibrations: rows.iter().map(convert::calibration).collect(),
+            next_page_token,
         })
-        .collect();
-    Ok(Response::new(tokio_stream::iter(batches)))
+    }
+    .await;
+    access
+        .finish(event, false, result.map_err(Status::from))
+        .await
+        .map(Response::new)
 }
 
-#[tracing::instrument(skip_all, fields(rpc = "ListSessions", patient_id = %r.patient_id))]
+#[tracing::instrument(skip_all, fields(rpc = "GetSession", session_id = %request.get_ref().session_id, patient_ref = tracing::field::Empty, calibration_id = tracing::field::Empty))]
+pub(super) async fn get_session(
+    ctx: &Context,
+    request: Request<pb::GetSessionRequest>,
+) -> Result<Response<pb::SessionSummary>, Status> {
+    let access = ctx
+        .authorize(&request, "GetSession", Action::Read, Scope::Read)
+        .await?;
+    let r = request.into_inner();
+    let mut event = access.event();
+    let result = existing_session(&access, &r.session_id, &mut event)
+        .await
+        .map(|s| convert::session_summary(&s));
+    access
+        .finish(event, false, result.map_err(Status::from))
+        .await
+        .map(Response::new)
+}
+
+#[tracing::instrument(skip_all, fields(rpc = "GetSessionAngles", session_id = %request.get_ref().session_id, patient_ref = tracing::field::Empty, calibration_id = tracing::field::Empty))]
+pub(super) async fn get_session_angles(
+    ctx: &Context,
+    request: Request<pb::GetSessionAnglesRequest>,
+) -> Result<Response<SessionAngles>, Status> {
+    let access = ctx
+        .authorize(&request, "GetSessionAngles", Action::Read, Scope::Read)
+        .await?;
+    let r = request.into_inner();
+    let mut event = access.event();
+    let result = async {
+        let s = existing_session(&access, &r.session_id, &mut event).await?;
+        let frames = access.store.load_frames(&s.session_id).await?;
+        let batches: Vec<Result<pb::AngleBatch, Status>> = frames
+            .chunks(ANGLE_BATCH_FRAMES)
+            .enumerate()
+            .map(|(i, c)| {
+                Ok(pb::AngleBatch {
+                    frames: c.iter().map(convert::stored_angle_frame).collect(),
+                    session_id: if i == 0 {
+                        s.session_id.clone()
+                    } else {
+                        String::new()
+                    },
+                    ..Default::default()
+                })
+            })
+            .collect();
+        Ok::<_, ServiceError>(tokio_stream::iter(batches))
+    }
+    .await;
+    access
+        .finish(event, false, result.map_err(Status::from))
+        .await
+        .map(Response::new)
+}
+
+#[tracing::instrument(skip_all, fields(rpc = "ListSessions", patient_ref = tracing::field::Empty))]
 pub(super) async fn list_sessions(
-    store: &Store,
-    r: pb::ListSessionsRequest,
+    ctx: &Context,
+    request: Request<pb::ListSessionsRequest>,
 ) -> Result<Response<pb::ListSessionsResponse>, Status> {
-    known_patient(store, &r.patient_id)
+    let access = ctx
+        .authorize(&request, "ListSessions", Action::Read, Scope::Read)
+        .await?;
+    let r = request.into_inner();
+    let mut event = access.event();
+    event.patient_id = r.patient_id.clone();
+    access.record_patient(&r.patient_id);
+    let store = &access.store;
+    let result = async {
+        known_patient(store, &r.patient_id)
+            .await
+            .map_err(|e| ServiceError::from_open(e, ""))?;
+        let page = Page::new(&r.page_token, r.page_size, |t| {
+            let (ts, id) = t.split_once(':')?;
+            Some(Cursor::Started(ts.parse().ok()?, id.to_owned()))
+        })?;
+        let rows = store
+            .list_sessions(&r.patient_id, page.limit + 1, page.cursor.as_ref())
+            .await?;
+        let (rows, next_page_token) =
+            page.cut(rows, |s| format!("{}:{}", s.started_at_us, s.session_id));
+        Ok::<_, ServiceError>(pb::ListSessionsResponse {
+            sessions: rows.iter().map(convert::session_summary).collect(),
+            next_page_token,
+        })
+    }
+    .await;
+    access
+        .finish(event, false, result.map_err(Status::from))
         .await
-        .map_err(|e| ServiceError::from_open(e, ""))?;
-    let page = Page::new(&r.page_token, r.page_size, |t| {
-        let (ts, id) = t.split_once(':')?;
-        Some(Cursor::Started(ts.parse().ok()?, id.to_owned()))
-    })?;
-    let rows = store
-        .list_sessions(&r.patient_id, page.limit + 1, page.cursor.as_ref())
-        .await
-        .map_err(ServiceError::from)?;
-    let (rows, next_page_token) =
-        page.cut(rows, |s| format!("{}:{}", s.started_at_us, s.session_id));
-    Ok(Response::new(pb::ListSessionsResponse {
-        sessions: rows.iter().map(convert::session_summary).collect(),
-        next_page_token,
-    }))
+        .map(Response::new)
 }
 
-/// The session named, recording its ids on the current span.
+#[tracing::instrument(skip_all, fields(rpc = "ListAuditEvents"))]
+pub(super) async fn list_audit_events(
+    ctx: &Context,
+    request: Request<pb::ListAuditEventsRequest>,
+) -> Result<Response<pb::ListAuditEventsResponse>, Status> {
+    let access = ctx
+        .authorize(&request, "ListAuditEvents", Action::Read, Scope::AuditRead)
+        .await?;
+    let r = request.into_inner();
+    let mut event = access.event();
+    event.patient_id = r.patient_id.clone();
+    let result = async {
+        let time = |field: &str, s: &str| -> Result<Option<i64>, ServiceError> {
+            match s {
+                "" => Ok(None),
+                s => parse_rfc3339(s).map(Some).ok_or_else(|| {
+                    ServiceError::invalid(field, format!("`{s}` is not an RFC 3339 time"))
+                }),
+            }
+        };
+        let filter = AuditFilter {
+            patient_id: r.patient_id.clone(),
+            since_us: time("since", &r.since)?,
+            until_us: time("until", &r.until)?,
+        };
+        let page = Page::new(&r.page_token, r.page_size, |t| {
+            let (ts, id) = t.split_once(':')?;
+            Some((ts.parse().ok()?, id.to_owned()))
+        })?;
+        let rows = access
+            .store
+            .list_audit(&filter, page.limit + 1, page.cursor.as_ref())
+            .await?;
+        let (rows, next_page_token) =
+            page.cut(rows, |e| format!("{}:{}", e.recorded_at_us, e.event_id));
+        Ok::<_, ServiceError>(pb::ListAuditEventsResponse {
+            events: rows.iter().map(convert::audit_event).collect(),
+            next_page_token,
+        })
+    }
+    .await;
+    access
+        .finish(event, false, result.map_err(Status::from))
+        .await
+        .map(Response::new)
+}
+
+/// The session named, its ids recorded on the current span and in the
+/// audit row.
 async fn existing_session(
-    store: &Store,
+    access: &Access,
     session_id: &str,
+    event: &mut AuditEvent,
 ) -> Result<crate::session::SessionRecord, ServiceError> {
+    event.session_id = session_id.to_owned();
     let id = required("session_id", session_id)?;
-    let s = store.get_session(id).await?.ok_or_else(|| {
+    let s = access.store.get_session(id).await?.ok_or_else(|| {
         ServiceError::not_found(
             Reason::SessionNotFound,
             "session_id",
             format!("no session `{id}`"),
         )
     })?;
-    let span = tracing::Span::current();
-    span.record("patient_id", s.patient_id.as_str());
-    span.record("calibration_id", s.calibration_id.as_str());
+    tracing::Span::current().record("calibration_id", s.calibration_id.as_str());
+    access.record_patient(&s.patient_id);
+    event.patient_id = s.patient_id.clone();
+    event.calibration_id = s.calibration_id.clone();
     Ok(s)
 }
 
@@ -162,19 +292,19 @@ fn required<'a>(field: &str, value: &'a str) -> Result<&'a str, ServiceError> {
 }
 
 /// One page of a list: where it starts and how long it is at most.
-struct Page {
-    cursor: Option<Cursor>,
+struct Page<C> {
+    cursor: Option<C>,
     limit: i64,
 }
 
-impl Page {
+impl<C> Page<C> {
     /// `token` is empty for the first page, else one this service issued
     /// (`parse` reads it back); a size of 0 is 20, and at most 100.
     fn new(
         token: &str,
         size: u32,
-        parse: impl Fn(&str) -> Option<Cursor>,
-    ) -> Result<Page, ServiceError> {
+        parse: impl Fn(&str) -> Option<C>,
+    ) -> Result<Page<C>, ServiceError> {
         let cursor = match token {
             "" => None,
             t => Some(parse(t).ok_or_else(|| {
@@ -220,11 +350,11 @@ mod tests {
 
     #[test]
     fn a_page_cuts_at_its_limit_and_names_the_next() {
-        let page = Page::new("", 2, |_| None).unwrap();
+        let page = Page::<()>::new("", 2, |_| None).unwrap();
         let (rows, next) = page.cut(vec![5, 4, 3], |n| format!("v{n}"));
         assert_eq!((rows, next.as_str()), (vec![5, 4], "v4"));
         let (rows, next) = page.cut(vec![2, 1], |n| format!("v{n}"));
         assert_eq!((rows, next.as_str()), (vec![2, 1], ""));
-        assert!(Page::new("bogus", 0, |_| None).is_err());
+        assert!(Page::<()>::new("bogus", 0, |_| None).is_err());
     }
 }

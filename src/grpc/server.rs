@@ -1,5 +1,7 @@
-//! The server: GaitService, health and reflection on one listener, and the
-//! shutdown sequence.
+//! The server: GaitService (behind the authenticator), health and
+//! reflection on one listener, over TLS when configured; optionally health
+//! alone in plaintext on an ops listener (for the kubelet's probes),
+//! reporting the same status; and the shutdown sequence.
 //!
 //! Shutdown, when the `shutdown` future resolves: health goes NOT_SERVING and
 //! new streams are refused; open streams get `drain` to finish by
@@ -7,6 +9,7 @@
 //! its session as `interrupted`; when the last one has saved, the server
 //! stops and `serve` returns.
 
+use super::auth::Authenticator;
 use super::context::{Context, ServerConfig};
 use super::lifecycle::Lifecycle;
 use super::pb::{self, gait_service_server::GaitServiceServer};
@@ -15,6 +18,9 @@ use super::{CONNECTION_WINDOW_BYTES, MAX_MESSAGE_BYTES, STREAM_WINDOW_BYTES};
 use crate::storage::Store;
 use std::future::Future;
 use tokio::net::TcpListener;
+use tonic::service::interceptor::InterceptedService;
+use tonic::transport::server::TcpIncoming;
+use tonic::transport::{Certificate, Identity, ServerTlsConfig};
 use tracing::info;
 
 #[derive(Debug, thiserror::Error)]
@@ -33,6 +39,26 @@ pub async fn serve(
     config: ServerConfig,
     shutdown: impl Future<Output = ()> + Send + 'static,
 ) -> Result<(), ServeError> {
+    serve_with_ops(listener, None, store, config, shutdown).await
+}
+
+/// Installs ring as the process's rustls crypto provider (the only one
+/// in the build); later calls do nothing.
+pub fn install_crypto_provider() {
+    #[allow(deprecated)] // the new default adds post-quantum key exchange, not in ring
+    let provider = rustls::crypto::ring::default_provider();
+    let _ = provider.install_default();
+}
+
+/// [`serve`], and health alone in plaintext on `ops`.
+pub async fn serve_with_ops(
+    listener: TcpListener,
+    ops: Option<TcpListener>,
+    store: Store,
+    config: ServerConfig,
+    shutdown: impl Future<Output = ()> + Send + 'static,
+) -> Result<(), ServeError> {
+    install_crypto_provider();
     let (lifecycle, control) = Lifecycle::new();
     let drain = config.drain;
 
@@ -44,9 +70,24 @@ pub async fn serve(
         .register_encoded_file_descriptor_set(pb::FILE_DESCRIPTOR_SET)
         .register_encoded_file_descriptor_set(tonic_health::pb::FILE_DESCRIPTOR_SET)
         .build_v1()?;
-    let service =
+    let authenticator = Authenticator::new(config.auth.clone());
+    let tls = config.tls.clone();
+    let service = InterceptedService::new(
         GaitServiceServer::new(GaitServiceImpl::new(Context::new(store, config, lifecycle)))
-            .max_decoding_message_size(MAX_MESSAGE_BYTES);
+            .max_decoding_message_size(MAX_MESSAGE_BYTES),
+        authenticator,
+    );
+    let (ops_stop, ops_stopped) = tokio::sync::oneshot::channel::<()>();
+    let ops_task = ops.map(|ops| {
+        info!(address = ?ops.local_addr().ok(), "health in plaintext on the ops listener");
+        tokio::spawn(
+            tonic::transport::Server::builder()
+                .add_service(health_service.clone())
+                .serve_with_incoming_shutdown(TcpIncoming::from(ops), async {
+                    let _ = ops_stopped.await;
+                }),
+        )
+    });
 
     let local = listener.local_addr().ok();
     info!(address = ?local, "gaitq serving");
@@ -74,7 +115,19 @@ pub async fn serve(
         let _ = count.wait_for(|n| *n == 0).await;
         info!("every stream closed and saved");
     };
-    tonic::transport::Server::builder()
+    let mut builder = tonic::transport::Server::builder();
+    if let Some(tls) = &tls {
+        let mut t = ServerTlsConfig::new()
+            .identity(Identity::from_pem(&tls.cert_pem, &tls.key_pem))
+            .timeout(std::time::Duration::from_secs(10));
+        if let Some(ca) = &tls.client_ca_pem {
+            t = t
+                .client_ca_root(Certificate::from_pem(ca))
+                .client_auth_optional(!tls.require_client_cert);
+        }
+        builder = builder.tls_config(t)?;
+    }
+    let served = builder
         .max_concurrent_streams(Some(4096))
         .initial_connection_window_size(Some(CONNECTION_WINDOW_BYTES))
         .initial_stream_window_size(Some(STREAM_WINDOW_BYTES))
@@ -82,10 +135,17 @@ pub async fn serve(
         .add_service(reflection)
         .add_service(service)
         .serve_with_incoming_shutdown(
-            tonic::transport::server::TcpIncoming::from(listener).with_nodelay(Some(true)),
+            TcpIncoming::from(listener).with_nodelay(Some(true)),
             sequence,
         )
-        .await?;
+        .await;
+    let _ = ops_stop.send(());
+    if let Some(task) = ops_task
+        && let Ok(Err(e)) = task.await
+    {
+        tracing::error!(error = %e, "the ops listener failed");
+    }
+    served?;
     info!("gaitq stopped");
     Ok(())
 }

@@ -47,28 +47,28 @@ impl GaitService for GaitServiceImpl {
         &self,
         request: Request<pb::RegisterPatientRequest>,
     ) -> Result<Response<pb::Patient>, Status> {
-        queries::register_patient(&self.0.store_for(&request), request.into_inner()).await
+        queries::register_patient(&self.0, request).await
     }
 
     async fn get_calibration(
         &self,
         request: Request<pb::GetCalibrationRequest>,
     ) -> Result<Response<pb::Calibration>, Status> {
-        queries::get_calibration(&self.0.store_for(&request), request.into_inner()).await
+        queries::get_calibration(&self.0, request).await
     }
 
     async fn list_calibrations(
         &self,
         request: Request<pb::ListCalibrationsRequest>,
     ) -> Result<Response<pb::ListCalibrationsResponse>, Status> {
-        queries::list_calibrations(&self.0.store_for(&request), request.into_inner()).await
+        queries::list_calibrations(&self.0, request).await
     }
 
     async fn get_session(
         &self,
         request: Request<pb::GetSessionRequest>,
     ) -> Result<Response<pb::SessionSummary>, Status> {
-        queries::get_session(&self.0.store_for(&request), request.into_inner()).await
+        queries::get_session(&self.0, request).await
     }
 
     type GetSessionAnglesStream = queries::SessionAngles;
@@ -77,13 +77,20 @@ impl GaitService for GaitServiceImpl {
         &self,
         request: Request<pb::GetSessionAnglesRequest>,
     ) -> Result<Response<Self::GetSessionAnglesStream>, Status> {
-        queries::get_session_angles(&self.0.store_for(&request), request.into_inner()).await
+        queries::get_session_angles(&self.0, request).await
     }
 
     async fn list_sessions(
         &self,
         request: Request<pb::ListSessionsRequest>,
     ) -> Result<Response<pb::ListSessionsResponse>, Status> {
-        queries::list_sessions(&self.0.store_for(&request), request.into_inner()).await
+        queries::list_sessions(&self.0, request).await
+    }
+
+    async fn list_audit_events(
+        &self,
+        request: Request<pb::ListAuditEventsRequest>,
+    ) -> Result<Response<pb::ListAuditEventsResponse>, Status> {
+        queries::list_audit_events(&self.0, request).await
     }
 }

@@ -7,7 +7,8 @@ use super::{FrameOutcome, RawFrame, SessionRecord, SessionStatus};
 use crate::kinematics::gait::SessionFigures;
 use crate::kinematics::{FrameAngles, Solver};
 use crate::storage::{
-    CheckpointResult, CheckpointWriter, PendingCheckpoint, StorageError, Store, StoredFrame,
+    Action, AuditEvent, CheckpointResult, CheckpointWriter, PendingCheckpoint, StorageError, Store,
+    StoredFrame,
 };
 use crate::sys::clock::now_us;
 use std::sync::Arc;
@@ -47,8 +48,17 @@ impl Sessions {
         }
     }
 
-    /// A live session over `record`, saved in `store` (the caller's tenant).
-    pub fn live(&self, store: Store, record: SessionRecord, solver: Solver, span: Span) -> Live {
+    /// A live session over `record`, saved in `store` (the caller's
+    /// tenant); `close_audit` is the template of the row its final save
+    /// writes.
+    pub fn live(
+        &self,
+        store: Store,
+        record: SessionRecord,
+        solver: Solver,
+        span: Span,
+        close_audit: Option<AuditEvent>,
+    ) -> Live {
         // Sessions that start together spread their first checkpoint over
         // the interval instead of writing all at once.
         let next_checkpoint = self
@@ -60,6 +70,7 @@ impl Sessions {
             record,
             solver,
             span,
+            close_audit,
             pending: Vec::new(),
             checkpoint: None,
             last_checkpoint: Instant::now(),
@@ -75,6 +86,7 @@ pub struct Live {
     record: SessionRecord,
     solver: Solver,
     span: Span,
+    close_audit: Option<AuditEvent>,
     /// Accepted frames not yet handed to a checkpoint.
     pending: Vec<StoredFrame>,
     checkpoint: Option<PendingCheckpoint>,
@@ -156,8 +168,24 @@ impl Live {
         self.record.ended_at_us = Some(now_us());
         // Everything accepted is saved first: a process killed while the
         // figures are computed loses the figures, never frames or counts.
+        let audit = self.close_audit.take().map(|mut e| {
+            let s = &self.record.state;
+            e.event_id = uuid::Uuid::new_v4().to_string();
+            e.recorded_at_us = now_us();
+            e.action = Action::Update;
+            e.session_id = self.record.session_id.clone();
+            e.calibration_id = self.record.calibration_id.clone();
+            e.reason = format!(
+                "closed {}: {} frames accepted, {} rejected, {} duplicate",
+                status.as_str(),
+                s.accepted,
+                s.rejected,
+                s.duplicate
+            );
+            e
+        });
         self.store
-            .save_session_with_frames(&self.record, &self.pending)
+            .save_session_with_frames(&self.record, &self.pending, audit.as_ref())
             .await?;
         // Gait figures: CPU over the whole session, off the async threads,
         // and a few sessions at a time (each may hold an hour of frames

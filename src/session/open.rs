@@ -4,7 +4,7 @@
 
 use super::{SessionRecord, SessionState, SessionStatus};
 use crate::kinematics::Solver;
-use crate::storage::{StorageError, Store, StoredCalibration};
+use crate::storage::{AuditEvent, StorageError, Store, StoredCalibration};
 use crate::sys::clock::now_us;
 
 /// What a stream asks for when it opens a session.
@@ -110,10 +110,12 @@ pub async fn resolve_calibration(
 }
 
 /// Creates the session `req` asks for, or reopens the interrupted one it
-/// resumes, and the solver for its calibration.
+/// resumes, and the solver for its calibration. `audit` (its session and
+/// calibration ids filled in here) is written in the same transaction.
 pub async fn open(
     store: &Store,
     req: &OpenRequest<'_>,
+    audit: Option<&AuditEvent>,
 ) -> Result<(SessionRecord, Solver), OpenError> {
     known_patient(store, req.patient_id).await?;
     if req.label.chars().count() > MAX_LABEL_CHARS {
@@ -123,14 +125,24 @@ pub async fn open(
         });
     }
     match req.resume_session_id {
-        Some(id) => resume(store, req, id).await,
-        None => create(store, req).await,
+        Some(id) => resume(store, req, id, audit).await,
+        None => create(store, req, audit).await,
     }
+}
+
+/// `audit` with the session's ids.
+fn row_of(audit: Option<&AuditEvent>, record: &SessionRecord) -> Option<AuditEvent> {
+    audit.map(|e| AuditEvent {
+        session_id: record.session_id.clone(),
+        calibration_id: record.calibration_id.clone(),
+        ..e.clone()
+    })
 }
 
 async fn create(
     store: &Store,
     req: &OpenRequest<'_>,
+    audit: Option<&AuditEvent>,
 ) -> Result<(SessionRecord, Solver), OpenError> {
     let cal = resolve_calibration(store, req.patient_id, req.calibration_id).await?;
     let record = SessionRecord {
@@ -143,7 +155,9 @@ async fn create(
         ended_at_us: None,
         state: SessionState::default(),
     };
-    store.create_session(&record).await?;
+    store
+        .create_session(&record, row_of(audit, &record).as_ref())
+        .await?;
     Ok((record, Solver::new(&cal.calibration)))
 }
 
@@ -151,6 +165,7 @@ async fn resume(
     store: &Store,
     req: &OpenRequest<'_>,
     session_id: &str,
+    audit: Option<&AuditEvent>,
 ) -> Result<(SessionRecord, Solver), OpenError> {
     let mut record = store
         .get_session(session_id)
@@ -178,7 +193,10 @@ async fn resume(
     // The calibration first: a failure here leaves the session interrupted,
     // and so still resumable.
     let cal = resolve_calibration(store, req.patient_id, Some(&record.calibration_id)).await?;
-    if !store.reopen_session(session_id).await? {
+    if !store
+        .reopen_session(session_id, row_of(audit, &record).as_ref())
+        .await?
+    {
         // Another stream reopened it in between.
         return Err(not_resumable(SessionStatus::Open));
     }
@@ -208,7 +226,10 @@ mod tests {
             ..CalibrationOptions::default()
         };
         let cal = Calibration::compute(&[frame; 10], &options).unwrap();
-        let stored = store.insert_calibration("p", cal, 3.0, 0).await.unwrap();
+        let stored = store
+            .insert_calibration("p", cal, 3.0, 0, None)
+            .await
+            .unwrap();
         let record = SessionRecord {
             session_id: "s".into(),
             patient_id: "p".into(),
@@ -219,7 +240,7 @@ mod tests {
             ended_at_us: Some(1),
             state: SessionState::default(),
         };
-        store.create_session(&record).await.unwrap();
+        store.create_session(&record, None).await.unwrap();
         store
     }
 
@@ -238,7 +259,7 @@ mod tests {
             .execute(store.pool())
             .await
             .unwrap();
-        let e = open(&store, &resume_of("s")).await.unwrap_err();
+        let e = open(&store, &resume_of("s"), None).await.unwrap_err();
         assert!(
             matches!(e, OpenError::Storage(StorageError::Corrupt { .. })),
             "{e}"
@@ -251,14 +272,14 @@ mod tests {
     #[tokio::test]
     async fn a_resume_reopens_once() {
         let store = store_with_interrupted_session().await;
-        let (record, _) = open(&store, &resume_of("s")).await.unwrap();
+        let (record, _) = open(&store, &resume_of("s"), None).await.unwrap();
         assert_eq!(record.status, SessionStatus::Open);
         let stored = store.get_session("s").await.unwrap().unwrap();
         assert_eq!(
             (stored.status, stored.ended_at_us),
             (SessionStatus::Open, None)
         );
-        match open(&store, &resume_of("s")).await {
+        match open(&store, &resume_of("s"), None).await {
             Err(OpenError::NotResumable { status, .. }) => assert_eq!(status, SessionStatus::Open),
             other => panic!("{:?}", other.map(|(r, _)| r.status)),
         }

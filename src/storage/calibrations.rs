@@ -1,5 +1,6 @@
 //! Calibrations: immutable, versioned per patient.
 
+use super::audit::{self, AuditEvent};
 use super::records::CalibrationBody;
 use super::{Cursor, Result, StorageError, Store, StoredCalibration, is_conflict};
 use crate::sys::clock::now_us;
@@ -19,14 +20,16 @@ macro_rules! select_calibrations {
 
 impl Store {
     /// Stores a new calibration as the patient's next version, registering
-    /// the patient if needed, in one transaction.
-    #[tracing::instrument(skip(self, calibration))]
+    /// the patient if needed, in one transaction with its audit row (which
+    /// gets the calibration's id).
+    #[tracing::instrument(skip_all)]
     pub async fn insert_calibration(
         &self,
         patient_id: &str,
         calibration: crate::kinematics::Calibration,
         stillness_limit_deg: f64,
         frames_rejected: u64,
+        audit: Option<&AuditEvent>,
     ) -> Result<StoredCalibration> {
         let mut stored = StoredCalibration {
             calibration_id: uuid::Uuid::new_v4().to_string(),
@@ -70,6 +73,13 @@ impl Store {
             match inserted {
                 Ok(row) => {
                     stored.version = row.try_get(0)?;
+                    if let Some(e) = audit {
+                        let e = AuditEvent {
+                            calibration_id: stored.calibration_id.clone(),
+                            ..e.clone()
+                        };
+                        audit::insert(&mut tx, &e).await?;
+                    }
                     tx.commit().await?;
                     return Ok(stored);
                 }

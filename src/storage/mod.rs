@@ -5,6 +5,7 @@
 //! `migrations/sqlite` or `migrations/postgres`. Every row is keyed by a
 //! tenant (clinic) first; a `Store` works inside one tenant.
 
+pub mod audit;
 mod calibrations;
 mod checkpoints;
 mod frames;
@@ -13,6 +14,7 @@ mod records;
 mod sessions;
 mod url;
 
+pub use audit::{Action, AuditEvent, AuditFilter};
 pub use checkpoints::{CheckpointResult, CheckpointWriter, PendingCheckpoint};
 pub use frames::{FRAME_BYTES, StoredFrame};
 pub use records::StoredCalibration;

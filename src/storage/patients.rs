@@ -1,13 +1,20 @@
 //! Patients: opaque pseudonymous ids, registered once per tenant.
 
+use super::audit::{self, AuditEvent};
 use super::{Result, Store};
 use crate::sys::clock::now_us;
 use sqlx::Row;
 
 impl Store {
-    /// Registers a patient (idempotent); returns its creation time.
-    #[tracing::instrument(skip(self))]
-    pub async fn register_patient(&self, patient_id: &str) -> Result<i64> {
+    /// Registers a patient (idempotent), with its audit row in the same
+    /// transaction; returns its creation time.
+    #[tracing::instrument(skip_all)]
+    pub async fn register_patient(
+        &self,
+        patient_id: &str,
+        audit: Option<&AuditEvent>,
+    ) -> Result<i64> {
+        let mut tx = self.pool.begin().await?;
         sqlx::query(
             "INSERT INTO patients (tenant_id, patient_id, created_at_us) VALUES ($1, $2, $3) \
              ON CONFLICT (tenant_id, patient_id) DO NOTHING",
@@ -15,15 +22,19 @@ impl Store {
         .bind(&self.tenant)
         .bind(patient_id)
         .bind(now_us())
-        .execute(&self.pool)
+        .execute(&mut *tx)
         .await?;
         let row = sqlx::query(
             "SELECT created_at_us FROM patients WHERE tenant_id = $1 AND patient_id = $2",
         )
         .bind(&self.tenant)
         .bind(patient_id)
-        .fetch_one(&self.pool)
+        .fetch_one(&mut *tx)
         .await?;
+        if let Some(e) = audit {
+            audit::insert(&mut tx, e).await?;
+        }
+        tx.commit().await?;
         Ok(row.try_get(0)?)
     }
 

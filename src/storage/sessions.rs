@@ -1,5 +1,6 @@
 //! Sessions: status, counts and the JSON body that lets them resume.
 
+use super::audit::{self, AuditEvent};
 use super::records::SessionBody;
 use super::{Cursor, FRAME_BYTES, Result, StorageError, Store, StoredFrame};
 use crate::session::{SessionRecord, SessionStatus};
@@ -17,9 +18,15 @@ macro_rules! select_sessions {
 }
 
 impl Store {
-    /// Creates a session row (status open).
-    #[tracing::instrument(skip(self, s), fields(session_id = %s.session_id, patient_id = %s.patient_id))]
-    pub async fn create_session(&self, s: &SessionRecord) -> Result<()> {
+    /// Creates a session row (status open), with its audit row in the same
+    /// transaction.
+    #[tracing::instrument(skip_all, fields(session_id = %s.session_id))]
+    pub async fn create_session(
+        &self,
+        s: &SessionRecord,
+        audit: Option<&AuditEvent>,
+    ) -> Result<()> {
+        let mut tx = self.pool.begin().await?;
         sqlx::query(
             "INSERT INTO sessions (tenant_id, session_id, patient_id, calibration_id, label, status, \
              started_at_us, ended_at_us, frames_accepted, frames_rejected, frames_duplicate, state) \
@@ -37,25 +44,31 @@ impl Store {
         .bind(s.state.rejected as i64)
         .bind(s.state.duplicate as i64)
         .bind(state_json(&s.state))
-        .execute(&self.pool)
+        .execute(&mut *tx)
         .await?;
+        if let Some(e) = audit {
+            audit::insert(&mut tx, e).await?;
+        }
+        tx.commit().await?;
         Ok(())
     }
 
     /// Saves a session's status, counts and statistics.
     pub async fn save_session(&self, s: &SessionRecord) -> Result<()> {
-        self.save_session_with_frames(s, &[]).await
+        self.save_session_with_frames(s, &[], None).await
     }
 
-    /// Saves a session together with newly accepted frames, in one
-    /// transaction: the counts never run ahead of the stored frames.
-    #[tracing::instrument(skip(self, s, frames), fields(session_id = %s.session_id, status = s.status.as_str(), frames = frames.len()))]
+    /// Saves a session together with newly accepted frames, and an audit
+    /// row, in one transaction: the counts never run ahead of the stored
+    /// frames.
+    #[tracing::instrument(skip_all, fields(session_id = %s.session_id, status = s.status.as_str(), frames = frames.len()))]
     pub async fn save_session_with_frames(
         &self,
         s: &SessionRecord,
         frames: &[StoredFrame],
+        audit: Option<&AuditEvent>,
     ) -> Result<()> {
-        self.save_sessions_with_frames(&[(&self.tenant, s, frames)])
+        self.save_sessions(&[(&self.tenant, s, frames)], audit)
             .await
     }
 
@@ -64,6 +77,14 @@ impl Store {
     pub async fn save_sessions_with_frames(
         &self,
         sessions: &[(&str, &SessionRecord, &[StoredFrame])],
+    ) -> Result<()> {
+        self.save_sessions(sessions, None).await
+    }
+
+    async fn save_sessions(
+        &self,
+        sessions: &[(&str, &SessionRecord, &[StoredFrame])],
+        audit: Option<&AuditEvent>,
     ) -> Result<()> {
         let mut tx = self.pool.begin().await?;
         let mut data = Vec::new();
@@ -101,22 +122,38 @@ impl Store {
             .execute(&mut *tx)
             .await?;
         }
+        if let Some(e) = audit {
+            audit::insert(&mut tx, e).await?;
+        }
         tx.commit().await?;
         Ok(())
     }
 
-    /// Reopens an interrupted session for a resuming stream; `false` if it
-    /// is not (or no longer) interrupted.
-    pub async fn reopen_session(&self, session_id: &str) -> Result<bool> {
+    /// Reopens an interrupted session for a resuming stream, with its audit
+    /// row in the same transaction; `false` (and nothing written) if it is
+    /// not, or no longer, interrupted.
+    pub async fn reopen_session(
+        &self,
+        session_id: &str,
+        audit: Option<&AuditEvent>,
+    ) -> Result<bool> {
+        let mut tx = self.pool.begin().await?;
         let done = sqlx::query(
             "UPDATE sessions SET status = 'open', ended_at_us = NULL \
              WHERE tenant_id = $1 AND session_id = $2 AND status = 'interrupted'",
         )
         .bind(&self.tenant)
         .bind(session_id)
-        .execute(&self.pool)
+        .execute(&mut *tx)
         .await?;
-        Ok(done.rows_affected() == 1)
+        if done.rows_affected() != 1 {
+            return Ok(false);
+        }
+        if let Some(e) = audit {
+            audit::insert(&mut tx, e).await?;
+        }
+        tx.commit().await?;
+        Ok(true)
     }
 
     pub async fn get_session(&self, session_id: &str) -> Result<Option<SessionRecord>> {

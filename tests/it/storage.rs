@@ -29,7 +29,7 @@ async fn open_session(store: &Store, id: &str, calibration_id: &str) -> SessionR
         ended_at_us: None,
         state: Default::default(),
     };
-    store.create_session(&record).await.unwrap();
+    store.create_session(&record, None).await.unwrap();
     record
 }
 
