@@ -3,11 +3,12 @@
 use anyhow::{Context, Result, bail};
 use clap::Args;
 use gaitq::analysis::Window;
+use gaitq::grpc::client::Credentials;
 use gaitq::kinematics::{CalibrationOptions, ForwardAxis};
 use gaitq::storage::DatabaseUrl;
 use std::fs::File;
 use std::io::{BufWriter, Write};
-use std::path::Path;
+use std::path::{Path, PathBuf};
 
 /// Calibration settings shared by every command that calibrates.
 #[derive(Debug, Args)]
@@ -77,4 +78,36 @@ pub fn write_file(
     f(&mut w)
         .and_then(|_| w.flush())
         .with_context(|| format!("writing {}", path.display()))
+}
+
+/// How a client command reaches a secured server.
+#[derive(Debug, Args)]
+pub struct ClientArgs {
+    /// The CA of the server's certificate (PEM); the server URL is then `https://`.
+    #[arg(long, value_name = "PEM")]
+    pub ca: Option<PathBuf>,
+    /// A client certificate (PEM) for mutual TLS, with --key.
+    #[arg(long, value_name = "PEM", requires = "key")]
+    pub cert: Option<PathBuf>,
+    /// The client certificate's private key (PEM).
+    #[arg(long, value_name = "PEM", requires = "cert")]
+    pub key: Option<PathBuf>,
+    /// A bearer token (a JWT), sent as `authorization: Bearer …`.
+    #[arg(long, env = "GAITQ_TOKEN", hide_env_values = true)]
+    pub token: Option<String>,
+}
+
+impl ClientArgs {
+    pub fn credentials(&self) -> Result<Credentials> {
+        let read =
+            |p: &PathBuf| std::fs::read(p).with_context(|| format!("reading {}", p.display()));
+        Ok(Credentials {
+            ca_pem: self.ca.as_ref().map(read).transpose()?,
+            identity: match (&self.cert, &self.key) {
+                (Some(c), Some(k)) => Some((read(c)?, read(k)?)),
+                _ => None,
+            },
+            token: self.token.clone(),
+        })
+    }
 }

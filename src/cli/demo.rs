@@ -1,6 +1,7 @@
 //! `gaitq demo`: a server in-process on a temporary SQLite file, the real
 //! Xsens trial replayed through gRPC, its summary and a report.
 
+use super::args::ClientArgs;
 use super::replay::{print_summary, progress_bar};
 use anyhow::{Context, Result};
 use clap::Args;
@@ -16,6 +17,11 @@ pub struct DemoArgs {
     /// Where to write the report.
     #[arg(short, long, default_value = "gaitq-demo-report.html")]
     pub output: PathBuf,
+    /// Replay to this running server (with --ca, --token, …) instead of one in-process.
+    #[arg(long)]
+    pub server: Option<String>,
+    #[command(flatten)]
+    pub client: ClientArgs,
 }
 
 pub fn demo(a: DemoArgs) -> Result<()> {
@@ -34,23 +40,34 @@ pub fn demo(a: DemoArgs) -> Result<()> {
     let db = tmp.join("gaitq.db");
     let url = gaitq::storage::DatabaseUrl::new(format!("sqlite://{}", db.display()));
     let runtime = gaitq::sys::runtime().context("starting the async runtime")?;
+    let credentials = a.client.credentials()?;
     let (summary, html) = runtime.block_on(async {
-        let store = super::serve::open_store(&url).await?;
-        let listener = tokio::net::TcpListener::bind("127.0.0.1:0").await?;
-        let addr = listener.local_addr()?;
         let (stop, stopped) = tokio::sync::oneshot::channel::<()>();
-        let server = tokio::spawn(gaitq::grpc::serve(
-            listener,
-            store.clone(),
-            gaitq::grpc::ServerConfig::default(),
-            async {
-                let _ = stopped.await;
-            },
-        ));
-        println!("server on {addr}, database {}", db.display());
+        let (server_url, local) = match &a.server {
+            Some(url) => {
+                println!("server {url}");
+                (url.clone(), None)
+            }
+            None => {
+                let store = super::serve::open_store(&url).await?;
+                let listener = tokio::net::TcpListener::bind("127.0.0.1:0").await?;
+                let addr = listener.local_addr()?;
+                let server = tokio::spawn(gaitq::grpc::serve(
+                    listener,
+                    store.clone(),
+                    gaitq::grpc::ServerConfig::default(),
+                    async {
+                        let _ = stopped.await;
+                    },
+                ));
+                println!("server on {addr}, database {}", db.display());
+                (format!("http://{addr}"), Some((server, store)))
+            }
+        };
         let window = gaitq::analysis::Window::FirstSeconds(1.0).frames(&rec);
         let opt = ReplayOptions {
-            server: format!("http://{addr}"),
+            server: server_url,
+            credentials: credentials.clone(),
             patient_id: "demo-patient-001".into(),
             label: "MTw walking trial".into(),
             batch: 100,
@@ -82,15 +99,17 @@ pub fn demo(a: DemoArgs) -> Result<()> {
                 still.join(", ")
             ));
         }
-        let html = stored_session(&opt.server, &summary.session_id)
+        let html = stored_session(&opt.server, &credentials, &summary.session_id)
             .await?
             .render(
                 gaitq::sys::clock::rfc3339(gaitq::sys::clock::now_us()),
                 notes,
             );
         let _ = stop.send(());
-        server.await??;
-        store.close().await;
+        if let Some((server, store)) = local {
+            server.await??;
+            store.close().await;
+        }
         anyhow::Ok((summary, html))
     })?;
     std::fs::write(&a.output, html).with_context(|| format!("writing {}", a.output.display()))?;

@@ -40,6 +40,8 @@ pub struct LoadArgs {
     /// `second,messages,p50_ms,p99_ms,max_ms`.
     #[arg(long)]
     pub timeline: Option<std::path::PathBuf>,
+    #[command(flatten)]
+    pub client: super::args::ClientArgs,
 }
 
 /// Process CPU seconds (user + system) and peak resident memory (kB).
@@ -61,12 +63,14 @@ fn process_usage(pid: u32) -> Option<(f64, u64)> {
 }
 
 pub fn load(args: LoadArgs) -> Result<()> {
-    if !(args.server.starts_with("http://127.")
-        || args.server.starts_with("http://localhost")
-        || args.server.starts_with("http://[::1]"))
-    {
+    let host = args
+        .server
+        .strip_prefix("http://")
+        .or_else(|| args.server.strip_prefix("https://"))
+        .unwrap_or("");
+    if !(host.starts_with("127.") || host.starts_with("localhost") || host.starts_with("[::1]")) {
         bail!(
-            "--server must be a loopback address (http://127.0.0.1:PORT): the load generator does not leave this machine"
+            "--server must be a loopback address (http://127.0.0.1:PORT or https://localhost:PORT): the load generator does not leave this machine"
         );
     }
     if !(args.duration > 0.0 && args.duration <= 600.0) {
@@ -91,6 +95,7 @@ async fn run(args: LoadArgs) -> Result<()> {
         max_frames: args.max_frames,
         connections: args.connections,
         patient_prefix: args.patient_prefix.clone(),
+        credentials: args.client.credentials()?,
     };
     let t = Instant::now();
     let prepared = prepare(plan)

@@ -4,8 +4,10 @@
 
 mod angles;
 mod args;
+mod audit;
 mod compare;
 mod demo;
+mod dev_credentials;
 mod load;
 mod replay;
 mod report;
@@ -50,6 +52,11 @@ enum Command {
     /// Reproduce the seed's validation in simulation.
     #[command(subcommand)]
     Validate(validate::ValidateCommand),
+    /// Read the audit log.
+    #[command(subcommand)]
+    Audit(audit::AuditCommand),
+    /// Write a throwaway CA, certificates, a JWKS and tokens for trying a secured server.
+    DevCredentials(dev_credentials::DevCredentialsArgs),
 }
 
 /// Parses the arguments and runs the command.
@@ -66,6 +73,8 @@ pub fn main() -> ExitCode {
         Command::Serve(args) => serve::serve(args),
         Command::Migrate(args) => serve::migrate(args),
         Command::Load(args) => load::load(args),
+        Command::Audit(cmd) => audit::audit(cmd),
+        Command::DevCredentials(args) => dev_credentials::dev_credentials(args),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

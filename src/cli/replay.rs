@@ -1,6 +1,6 @@
 //! `gaitq replay`: the reference gateway, streaming a recording to a server.
 
-use super::args::CalibrationArgs;
+use super::args::{CalibrationArgs, ClientArgs};
 use anyhow::{Context, Result, bail};
 use clap::Args;
 use gaitq::formats;
@@ -10,7 +10,7 @@ use std::path::PathBuf;
 
 #[derive(Debug, Args)]
 pub struct ReplayArgs {
-    /// The server, e.g. http://127.0.0.1:50051.
+    /// The server, e.g. http://127.0.0.1:50051 (https://… with --ca).
     #[arg(long, default_value = "http://127.0.0.1:50051")]
     pub server: String,
     /// The patient's pseudonymous id.
@@ -35,14 +35,16 @@ pub struct ReplayArgs {
     pub max_retries: u32,
     #[command(flatten)]
     pub calibration: CalibrationArgs,
+    #[command(flatten)]
+    pub client: ClientArgs,
 }
 
 pub fn print_summary(s: &SessionInfo) {
+    // No patient id: this output may end up in logs.
     println!(
-        "session {} ({}) for patient {}, calibration {}",
+        "session {} ({}), calibration {}",
         s.session_id,
         status_name(s.status),
-        s.patient_id,
         s.calibration_id
     );
     println!(
@@ -88,6 +90,7 @@ pub fn replay(a: ReplayArgs) -> Result<()> {
     let window = a.calibration.window()?.frames(&rec);
     let opt = ReplayOptions {
         server: a.server.clone(),
+        credentials: a.client.credentials()?,
         patient_id: a.patient.clone(),
         label: a.label.clone(),
         batch: a.batch.max(1),

@@ -1,7 +1,7 @@
 //! `gaitq report`: the HTML report of a recording, an angles file or a
 //! stored session.
 
-use super::args::CalibrationArgs;
+use super::args::{CalibrationArgs, ClientArgs};
 use anyhow::{Context, Result, bail};
 use clap::Args;
 use gaitq::formats;
@@ -23,6 +23,8 @@ pub struct ReportArgs {
     pub session: Option<String>,
     #[command(flatten)]
     pub calibration: CalibrationArgs,
+    #[command(flatten)]
+    pub client: ClientArgs,
 }
 
 /// True if the file is an angles CSV rather than a recording.
@@ -36,48 +38,50 @@ fn is_angles_csv(path: &Path) -> bool {
 
 pub fn report(a: ReportArgs) -> Result<()> {
     let generated_at = gaitq::sys::clock::rfc3339(gaitq::sys::clock::now_us());
-    let html = match (&a.input, &a.server, &a.session) {
-        (Some(input), None, None) if !input.is_dir() && is_angles_csv(input) => {
-            let angles = formats::read_angles(input)?;
-            let repetitions = gaitq::kinematics::gait::repetitions(&angles.frames);
-            Report {
-                title: "gaitq report".into(),
-                source: input.display().to_string(),
-                generated_at,
-                angles: Some(&angles),
-                summary_rows: Vec::new(),
-                calibration: None,
-                gait: None,
-                repetitions,
-                notes: vec![
+    let html =
+        match (&a.input, &a.server, &a.session) {
+            (Some(input), None, None) if !input.is_dir() && is_angles_csv(input) => {
+                let angles = formats::read_angles(input)?;
+                let repetitions = gaitq::kinematics::gait::repetitions(&angles.frames);
+                Report {
+                    title: "gaitq report".into(),
+                    source: input.display().to_string(),
+                    generated_at,
+                    angles: Some(&angles),
+                    summary_rows: Vec::new(),
+                    calibration: None,
+                    gait: None,
+                    repetitions,
+                    notes: vec![
                     "angles file: gait cycles need the orientations (give the recording instead)"
                         .into(),
                 ],
+                }
+                .render()
             }
-            .render()
-        }
-        (Some(input), None, None) => {
-            let (rec, import) = formats::import(input)?;
-            let analysis = gaitq::analysis::analyze_recording(
-                &rec,
-                a.calibration.window()?,
-                &a.calibration.options(),
-            )
-            .with_context(|| format!("calibrating {}", input.display()))?;
-            render_analysis(
-                &analysis,
-                input.display().to_string(),
-                import.notes,
-                generated_at,
-            )
-        }
-        (None, Some(server), Some(session)) => {
-            let stored = gaitq::sys::runtime()?
-                .block_on(gaitq::grpc::client::stored_session(server, session))?;
-            stored.render(generated_at, Vec::new())
-        }
-        _ => bail!("give either INPUT or --server URL --session ID"),
-    };
+            (Some(input), None, None) => {
+                let (rec, import) = formats::import(input)?;
+                let analysis = gaitq::analysis::analyze_recording(
+                    &rec,
+                    a.calibration.window()?,
+                    &a.calibration.options(),
+                )
+                .with_context(|| format!("calibrating {}", input.display()))?;
+                render_analysis(
+                    &analysis,
+                    input.display().to_string(),
+                    import.notes,
+                    generated_at,
+                )
+            }
+            (None, Some(server), Some(session)) => {
+                let stored = gaitq::sys::runtime()?.block_on(
+                    gaitq::grpc::client::stored_session(server, &a.client.credentials()?, session),
+                )?;
+                stored.render(generated_at, Vec::new())
+            }
+            _ => bail!("give either INPUT or --server URL --session ID"),
+        };
     std::fs::write(&a.output, html).with_context(|| format!("writing {}", a.output.display()))?;
     eprintln!("wrote {}", a.output.display());
     Ok(())

@@ -5,6 +5,7 @@
 //! its angle batch. Bounded in time and count; the caller checks the
 //! address is loopback.
 
+use super::client::{BearerToken, Credentials, GaitClient, bearer, endpoint};
 use super::pb::{self, gait_service_client::GaitServiceClient, joint_angles_response::Msg as Out};
 use super::{CONNECTION_WINDOW_BYTES, STREAM_WINDOW_BYTES, requests};
 use crate::sim::{SimOptions, simulate};
@@ -30,6 +31,7 @@ pub struct LoadPlan {
     /// HTTP/2 connections to spread the streams over (0: one per 100 streams).
     pub connections: usize,
     pub patient_prefix: String,
+    pub credentials: Credentials,
 }
 
 #[derive(Debug, thiserror::Error)]
@@ -91,6 +93,7 @@ struct Totals {
 pub struct Prepared {
     plan: LoadPlan,
     channels: Vec<Channel>,
+    token: BearerToken,
     motion: Arc<Vec<pb::ImuFrame>>,
 }
 
@@ -123,8 +126,8 @@ pub async fn prepare(plan: LoadPlan) -> Result<Prepared, LoadError> {
             server: plan.server.clone(),
             source,
         };
-        let ch = Channel::from_shared(plan.server.clone())
-            .map_err(|e| tonic::Status::invalid_argument(format!("server: {e}")))?
+        let ch = endpoint(&plan.server, &plan.credentials)
+            .map_err(|e| tonic::Status::invalid_argument(e.to_string()))?
             .initial_connection_window_size(CONNECTION_WINDOW_BYTES)
             .initial_stream_window_size(STREAM_WINDOW_BYTES)
             .connect()
@@ -134,9 +137,12 @@ pub async fn prepare(plan: LoadPlan) -> Result<Prepared, LoadError> {
     }
     let (npose, motion) = wire_frames();
     let npose = Arc::new(npose);
+    let token =
+        bearer(&plan.credentials).map_err(|e| tonic::Status::invalid_argument(e.to_string()))?;
     let mut cals = tokio::task::JoinSet::new();
     for i in 0..plan.streams {
-        let mut client = GaitServiceClient::new(channels[i % connections].clone());
+        let mut client =
+            GaitServiceClient::with_interceptor(channels[i % connections].clone(), token.clone());
         let start = requests::calibration_start(&format!("{}-{i}", plan.patient_prefix), "");
         let npose = npose.clone();
         cals.spawn(async move {
@@ -150,6 +156,7 @@ pub async fn prepare(plan: LoadPlan) -> Result<Prepared, LoadError> {
     Ok(Prepared {
         plan,
         channels,
+        token,
         motion: Arc::new(motion),
     })
 }
@@ -164,7 +171,10 @@ impl Prepared {
         let mut tasks = tokio::task::JoinSet::new();
         for i in 0..plan.streams {
             let stream = OneStream {
-                client: GaitServiceClient::new(self.channels[i % self.channels.len()].clone()),
+                client: GaitServiceClient::with_interceptor(
+                    self.channels[i % self.channels.len()].clone(),
+                    self.token.clone(),
+                ),
                 patient: format!("{}-{i}", plan.patient_prefix),
                 motion: self.motion.clone(),
                 rate: plan.rate,
@@ -204,7 +214,7 @@ impl Prepared {
 
 /// One stream's plan and where it reports.
 struct OneStream {
-    client: GaitServiceClient<Channel>,
+    client: GaitClient,
     patient: String,
     motion: Arc<Vec<pb::ImuFrame>>,
     rate: f64,

@@ -69,7 +69,7 @@ pub(super) async fn get_calibration(
             ServiceError::not_found(
                 Reason::CalibrationNotFound,
                 "calibration_id",
-                format!("no calibration `{id}`"),
+                "no such calibration",
             )
         })?;
         event.patient_id = c.patient_id.clone();
@@ -270,11 +270,7 @@ async fn existing_session(
     event.session_id = session_id.to_owned();
     let id = required("session_id", session_id)?;
     let s = access.store.get_session(id).await?.ok_or_else(|| {
-        ServiceError::not_found(
-            Reason::SessionNotFound,
-            "session_id",
-            format!("no session `{id}`"),
-        )
+        ServiceError::not_found(Reason::SessionNotFound, "session_id", "no such session")
     })?;
     tracing::Span::current().record("calibration_id", s.calibration_id.as_str());
     access.record_patient(&s.patient_id);

@@ -1,5 +1,6 @@
 //! Opening a session: a new one on the patient's calibration, or an
-//! interrupted one resumed. Everything is checked and the calibration is
+//! interrupted one resumed. A "no such …" message never repeats the id: an
+//! id of another clinic gets the very answer of an id that does not exist. Everything is checked and the calibration is
 //! resolved before anything is written, so a refused open changes nothing.
 
 use super::{SessionRecord, SessionState, SessionStatus};
@@ -27,16 +28,16 @@ pub enum OpenError {
         field: &'static str,
         message: String,
     },
-    #[error("patient_id: unknown patient `{0}`: register it or calibrate first")]
+    #[error("patient_id: no such patient: register it or calibrate first")]
     UnknownPatient(String),
-    #[error("calibration_id: no calibration `{calibration_id}` for patient `{patient_id}`")]
+    #[error("calibration_id: no such calibration of this patient")]
     UnknownCalibration {
         patient_id: String,
         calibration_id: String,
     },
     #[error("calibration_id: patient `{0}` has no calibration: run Calibrate first")]
     NoCalibration(String),
-    #[error("resume_session_id: no session `{session_id}` for patient `{patient_id}`")]
+    #[error("resume_session_id: no such session of this patient")]
     UnknownSession {
         patient_id: String,
         session_id: String,

@@ -24,9 +24,9 @@ pub struct TestApp {
     postgres: Option<(String, String)>,
 }
 
-const PG_ENV: &str = "GAITQ_TEST_DATABASE_URL";
+pub const PG_ENV: &str = "GAITQ_TEST_DATABASE_URL";
 
-fn say_skipped() {
+pub fn say_skipped() {
     static ONCE: Once = Once::new();
     ONCE.call_once(|| {
         // Straight to stderr, past the test harness's capture.
@@ -38,7 +38,7 @@ fn say_skipped() {
 }
 
 /// A new, empty PostgreSQL database next to the one the URL names.
-async fn fresh_postgres(base: &str) -> (String, String) {
+pub async fn fresh_postgres(base: &str) -> (String, String) {
     sqlx::any::install_default_drivers();
     let name = format!("gaitq_t_{}", uuid::Uuid::new_v4().simple());
     let admin = sqlx::AnyPool::connect(base)
@@ -81,11 +81,11 @@ pub async fn spawn_app_with(backend: Backend, config: ServerConfig) -> Option<Te
     let server = tokio::spawn(grpc::serve(listener, store.clone(), config, async move {
         let _ = rx.await;
     }));
+    // Lazily: a TLS server refuses this plaintext channel, and tests of it
+    // make their own.
     let channel = Channel::from_shared(format!("http://{addr}"))
         .unwrap()
-        .connect()
-        .await
-        .expect("connect to the test server");
+        .connect_lazy();
     Some(TestApp {
         addr,
         client: GaitServiceClient::new(channel.clone()),
@@ -139,7 +139,7 @@ impl Drop for TestApp {
     }
 }
 
-async fn drop_database(base: &str, name: &str) {
+pub async fn drop_database(base: &str, name: &str) {
     let Ok(admin) = sqlx::AnyPool::connect(base).await else {
         return;
     };

@@ -6,6 +6,8 @@ mod errors;
 mod formats;
 mod gait;
 mod invariance;
+mod phi;
+mod security;
 mod service;
 mod storage;
 mod support;

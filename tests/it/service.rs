@@ -381,8 +381,7 @@ async fn stream_rules_end_the_stream_with_the_right_code(b: Backend) {
     let e = expect_code(&app, vec![session_start("p-nobody")]).await;
     assert_eq!(e.code(), Code::NotFound);
     assert!(
-        e.message()
-            .starts_with("start.patient_id: unknown patient `p-nobody`"),
+        e.message().starts_with("start.patient_id: no such patient"),
         "{}",
         e.message()
     );
@@ -417,7 +416,7 @@ async fn stream_rules_end_the_stream_with_the_right_code(b: Backend) {
     assert_eq!(e.code(), Code::NotFound);
     assert!(
         e.message()
-            .starts_with("start.calibration_id: no calibration `c-unknown`"),
+            .starts_with("start.calibration_id: no such calibration"),
         "{}",
         e.message()
     );

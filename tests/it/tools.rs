@@ -110,6 +110,7 @@ async fn replay_survives_a_cut_connection_with_every_frame_once(b: Backend) {
     let rec = fixture("synthetic/gait_noisefree.csv");
     let proxy = Proxy::start(app.addr).await;
     let opt = ReplayOptions {
+        credentials: Default::default(),
         server: format!("http://{}", proxy.addr),
         patient_id: "p-replay".into(),
         label: "cut".into(),
@@ -190,6 +191,7 @@ async fn a_report_of_a_stored_session_has_its_curves_and_gait_cycles() {
         ..Default::default()
     });
     let opt = ReplayOptions {
+        credentials: Default::default(),
         server: format!("http://{}", app.addr),
         patient_id: "p-report".into(),
         label: "walk".into(),

@@ -8,6 +8,7 @@
 //! handler can audit a refusal before answering it (see
 //! `Context::authorize`).
 
+pub mod dev;
 mod jwt;
 mod peer;
 

@@ -21,11 +21,51 @@ use tokio::sync::mpsc;
 use tokio_stream::StreamExt;
 use tokio_stream::wrappers::ReceiverStream;
 use tonic::Code;
-use tonic::transport::Channel;
+use tonic::service::interceptor::InterceptedService;
+use tonic::transport::{Certificate, Channel, ClientTlsConfig, Endpoint, Identity};
+
+/// How a client proves who it is: TLS (the server's CA, and a client
+/// certificate for mTLS) and a bearer token. All empty: plaintext, no
+/// identity (a loopback server without authentication).
+#[derive(Clone, Default)]
+pub struct Credentials {
+    /// The CA that signed the server's certificate (PEM); needed for `https://`.
+    pub ca_pem: Option<Vec<u8>>,
+    /// A client certificate and its key (PEM).
+    pub identity: Option<(Vec<u8>, Vec<u8>)>,
+    pub token: Option<String>,
+}
+
+impl std::fmt::Debug for Credentials {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("Credentials")
+            .field("ca", &self.ca_pem.is_some())
+            .field("certificate", &self.identity.is_some())
+            .field("token", &self.token.as_ref().map(|_| "***"))
+            .finish()
+    }
+}
+
+/// Adds the bearer token, if any, to every request.
+#[derive(Clone, Debug)]
+pub struct BearerToken(Option<tonic::metadata::AsciiMetadataValue>);
+
+impl tonic::service::Interceptor for BearerToken {
+    fn call(&mut self, mut req: tonic::Request<()>) -> Result<tonic::Request<()>, tonic::Status> {
+        if let Some(t) = &self.0 {
+            req.metadata_mut().insert("authorization", t.clone());
+        }
+        Ok(req)
+    }
+}
+
+/// A client of the gaitq service with its credentials.
+pub type GaitClient = GaitServiceClient<InterceptedService<Channel, BearerToken>>;
 
 #[derive(Clone, Debug)]
 pub struct ReplayOptions {
     pub server: String,
+    pub credentials: Credentials,
     pub patient_id: String,
     pub label: String,
     pub batch: usize,
@@ -63,18 +103,57 @@ pub struct ReplayOutcome {
     pub reconnects: u32,
 }
 
-/// A channel to `server` with the settings every gaitq client uses.
-pub async fn connect(server: &str) -> Result<GaitServiceClient<Channel>, ReplayError> {
-    let channel = Channel::from_shared(server.to_owned())
-        .map_err(|e| tonic::Status::invalid_argument(format!("server: {e}")))?
-        .connect_timeout(Duration::from_secs(5))
+/// The endpoint of `server` (`http://` or, with a CA, `https://`).
+pub fn endpoint(server: &str, credentials: &Credentials) -> Result<Endpoint, ReplayError> {
+    let invalid = |e: String| ReplayError::Status(tonic::Status::invalid_argument(e));
+    let mut endpoint = Channel::from_shared(server.to_owned())
+        .map_err(|e| invalid(format!("server: {e}")))?
+        .connect_timeout(Duration::from_secs(5));
+    let https = server.starts_with("https://");
+    if https || credentials.ca_pem.is_some() || credentials.identity.is_some() {
+        crate::grpc::install_crypto_provider();
+        let ca = credentials.ca_pem.as_ref().ok_or_else(|| {
+            invalid("an https:// server needs the CA of its certificate (--ca)".into())
+        })?;
+        let mut tls = ClientTlsConfig::new().ca_certificate(Certificate::from_pem(ca));
+        if let Some((cert, key)) = &credentials.identity {
+            tls = tls.identity(Identity::from_pem(cert, key));
+        }
+        endpoint = endpoint
+            .tls_config(tls)
+            .map_err(|e| invalid(format!("TLS: {e}")))?;
+    }
+    Ok(endpoint)
+}
+
+/// The bearer-token interceptor of `credentials`.
+pub fn bearer(credentials: &Credentials) -> Result<BearerToken, ReplayError> {
+    match &credentials.token {
+        None => Ok(BearerToken(None)),
+        Some(t) => format!("Bearer {}", t.trim())
+            .parse()
+            .map(|v| BearerToken(Some(v)))
+            .map_err(|_| {
+                ReplayError::Status(tonic::Status::invalid_argument(
+                    "the token is not valid header text",
+                ))
+            }),
+    }
+}
+
+/// A client of `server` with the settings every gaitq client uses.
+pub async fn connect(server: &str, credentials: &Credentials) -> Result<GaitClient, ReplayError> {
+    let channel = endpoint(server, credentials)?
         .connect()
         .await
         .map_err(|source| ReplayError::Connect {
             server: server.to_owned(),
             source,
         })?;
-    Ok(GaitServiceClient::new(channel).max_decoding_message_size(MAX_MESSAGE_BYTES))
+    Ok(
+        GaitServiceClient::with_interceptor(channel, bearer(credentials)?)
+            .max_decoding_message_size(MAX_MESSAGE_BYTES),
+    )
 }
 
 /// Whether a failed stream is worth another try.
@@ -91,7 +170,7 @@ pub async fn replay(
     mut progress: impl FnMut(u64) + Send,
 ) -> Result<ReplayOutcome, ReplayError> {
     let mut out = ReplayOutcome::default();
-    let mut client = connect(&opt.server).await?;
+    let mut client = connect(&opt.server, &opt.credentials).await?;
     if let Some(range) = opt.calibration_frames.clone() {
         let start = requests::calibration_start(&opt.patient_id, &opt.pelvis_forward_axis);
         let frames = requests::recording_frames(rec, range);
@@ -151,7 +230,7 @@ pub async fn replay(
                 let backoff = Duration::from_millis((100u64 << failures.min(6)).min(5_000));
                 tracing::warn!(error = %e, acked, total, ?backoff, "stream failed; reconnecting");
                 tokio::time::sleep(backoff).await;
-                if let Ok(c) = connect(&opt.server).await {
+                if let Ok(c) = connect(&opt.server, &opt.credentials).await {
                     client = c;
                 }
             }
@@ -166,7 +245,7 @@ type StreamFailure = (ReplayError, usize, Option<String>);
 async fn stream_once(
     opt: &ReplayOptions,
     rec: &Recording,
-    client: &mut GaitServiceClient<Channel>,
+    client: &mut GaitClient,
     from: usize,
     session: Option<String>,
     out: &mut ReplayOutcome,

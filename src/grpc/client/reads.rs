@@ -1,7 +1,7 @@
 //! The read calls: a stored session's summary, frames and calibration, and
 //! all three together for its report.
 
-use super::{CalibrationInfo, ReplayError, SessionInfo, connect, status_name};
+use super::{CalibrationInfo, Credentials, ReplayError, SessionInfo, connect, status_name};
 use crate::grpc::{convert, pb};
 use crate::model::AngleSeries;
 use crate::report::CalibrationView;
@@ -9,8 +9,12 @@ use crate::report::session::StoredSession;
 use tokio_stream::StreamExt;
 
 /// The stored summary of a session.
-pub async fn fetch_session(server: &str, session_id: &str) -> Result<SessionInfo, ReplayError> {
-    let mut client = connect(server).await?;
+pub async fn fetch_session(
+    server: &str,
+    credentials: &Credentials,
+    session_id: &str,
+) -> Result<SessionInfo, ReplayError> {
+    let mut client = connect(server, credentials).await?;
     let s = client
         .get_session(pb::GetSessionRequest {
             session_id: session_id.to_owned(),
@@ -23,9 +27,10 @@ pub async fn fetch_session(server: &str, session_id: &str) -> Result<SessionInfo
 /// Every stored angle frame of a session, as an angle series.
 pub async fn fetch_session_angles(
     server: &str,
+    credentials: &Credentials,
     session_id: &str,
 ) -> Result<AngleSeries, ReplayError> {
-    let mut client = connect(server).await?;
+    let mut client = connect(server, credentials).await?;
     let mut stream = client
         .get_session_angles(pb::GetSessionAnglesRequest {
             session_id: session_id.to_owned(),
@@ -42,9 +47,10 @@ pub async fn fetch_session_angles(
 /// A stored calibration.
 pub async fn fetch_calibration(
     server: &str,
+    credentials: &Credentials,
     calibration_id: &str,
 ) -> Result<CalibrationInfo, ReplayError> {
-    let mut client = connect(server).await?;
+    let mut client = connect(server, credentials).await?;
     let c = client
         .get_calibration(pb::GetCalibrationRequest {
             calibration_id: calibration_id.to_owned(),
@@ -56,10 +62,14 @@ pub async fn fetch_calibration(
 
 /// A stored session with everything its report shows: the summary, the
 /// stored frames and the calibration, fetched from `server`.
-pub async fn stored_session(server: &str, session_id: &str) -> Result<StoredSession, ReplayError> {
-    let s = fetch_session(server, session_id).await?;
-    let angles = fetch_session_angles(server, session_id).await?;
-    let cal = fetch_calibration(server, &s.calibration_id).await?;
+pub async fn stored_session(
+    server: &str,
+    credentials: &Credentials,
+    session_id: &str,
+) -> Result<StoredSession, ReplayError> {
+    let s = fetch_session(server, credentials, session_id).await?;
+    let angles = fetch_session_angles(server, credentials, session_id).await?;
+    let cal = fetch_calibration(server, credentials, &s.calibration_id).await?;
     let calibration = CalibrationView {
         headline: format!(
             "{} version {} · {} on {} frames · heading {:.1}° · pelvis forward axis {} · created {}",
