@@ -57,20 +57,30 @@ pub async fn spawn_app(backend: Backend) -> Option<TestApp> {
     spawn_app_with(backend, ServerConfig::default()).await
 }
 
-pub async fn spawn_app_with(backend: Backend, config: ServerConfig) -> Option<TestApp> {
-    let (url, postgres) = match backend {
-        Backend::Sqlite => ("sqlite::memory:".to_owned(), None),
+/// A fresh database's URL: `sqlite` for SQLite, a new PostgreSQL
+/// database (with the base URL and its name, to drop it) when the
+/// PostgreSQL suite is on; `None` (said on stderr) when it is off.
+pub async fn fresh_database(
+    backend: Backend,
+    sqlite: &str,
+) -> Option<(String, Option<(String, String)>)> {
+    match backend {
+        Backend::Sqlite => Some((sqlite.to_owned(), None)),
         Backend::Postgres => match std::env::var(PG_ENV) {
             Ok(base) if !base.is_empty() => {
                 let (url, name) = fresh_postgres(&base).await;
-                (url, Some((base, name)))
+                Some((url, Some((base, name))))
             }
             _ => {
                 say_skipped();
-                return None;
+                None
             }
         },
-    };
+    }
+}
+
+pub async fn spawn_app_with(backend: Backend, config: ServerConfig) -> Option<TestApp> {
+    let (url, postgres) = fresh_database(backend, "sqlite::memory:").await?;
     let store = Store::connect(&DatabaseUrl::new(url))
         .await
         .expect("connect");

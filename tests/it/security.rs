@@ -598,22 +598,9 @@ both_backends!(
 
 /// The audit table refuses UPDATE and DELETE, on the database itself.
 async fn the_audit_log_is_append_only(b: Backend) {
-    let (url, pg) = match b {
-        Backend::Sqlite => {
-            let path =
-                std::env::temp_dir().join(format!("gaitq-audit-{}.db", uuid::Uuid::new_v4()));
-            (format!("sqlite://{}", path.display()), None)
-        }
-        Backend::Postgres => match std::env::var(PG_ENV) {
-            Ok(base) if !base.is_empty() => {
-                let (url, name) = fresh_postgres(&base).await;
-                (url, Some((base, name)))
-            }
-            _ => {
-                say_skipped();
-                return;
-            }
-        },
+    let file = std::env::temp_dir().join(format!("gaitq-audit-{}.db", uuid::Uuid::new_v4()));
+    let Some((url, pg)) = fresh_database(b, &format!("sqlite://{}", file.display())).await else {
+        return;
     };
     let store = gaitq::storage::Store::connect(&gaitq::storage::DatabaseUrl::new(url.clone()))
         .await
