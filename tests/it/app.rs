@@ -108,6 +108,13 @@ pub async fn spawn_app_with(backend: Backend, config: ServerConfig) -> Option<Te
 }
 
 impl TestApp {
+    /// The URL of a PostgreSQL test database (`None` on SQLite in memory).
+    pub fn postgres_url(&self) -> Option<String> {
+        let (base, name) = self.postgres.as_ref()?;
+        let cut = base.rfind('/')?;
+        Some(format!("{}/{name}", &base[..cut]))
+    }
+
     /// Sends the shutdown signal and waits for the server to stop.
     pub async fn shut_down(&mut self) {
         if let Some(tx) = self.shutdown.take() {

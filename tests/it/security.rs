@@ -909,3 +909,95 @@ fn the_three_command_secured_quick_start_works() {
     assert!(server.wait().unwrap().success());
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn keys_are_fetched_from_a_jwks_url() {
+    use tokio::io::{AsyncReadExt, AsyncWriteExt};
+    let key = SigningKey::new("url-key").unwrap();
+    let body = jwks(&[key.jwk()]);
+    let listener = tokio::net::TcpListener::bind("127.0.0.1:0").await.unwrap();
+    let addr = listener.local_addr().unwrap();
+    // A one-route HTTP server on loopback, as an identity provider's.
+    let server = tokio::spawn(async move {
+        loop {
+            let Ok((mut sock, _)) = listener.accept().await else {
+                return;
+            };
+            let body = body.clone();
+            tokio::spawn(async move {
+                let mut buf = [0u8; 2048];
+                let _ = sock.read(&mut buf).await;
+                let reply = format!(
+                    "HTTP/1.1 200 OK\r\ncontent-type: application/json\r\ncontent-length: {}\r\nconnection: close\r\n\r\n{body}",
+                    body.len()
+                );
+                let _ = sock.write_all(reply.as_bytes()).await;
+            });
+        }
+    });
+    let verifier = JwtVerifier::start(JwtConfig {
+        sources: vec![JwksSource::Url(format!(
+            "http://{addr}/.well-known/jwks.json"
+        ))],
+        issuer: ISSUER.into(),
+        audience: AUDIENCE.into(),
+    })
+    .await
+    .unwrap();
+    let token = key
+        .sign(&claims(
+            ISSUER,
+            AUDIENCE,
+            "u-9",
+            "clinic-z",
+            "gaitq.read",
+            300,
+        ))
+        .unwrap();
+    let c = verifier.verify(&token).expect("a key from the URL");
+    assert_eq!((c.sub.as_str(), c.tenant.as_str()), ("u-9", "clinic-z"));
+    server.abort();
+}
+
+/// A read whose audit row cannot be written is not answered.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_read_fails_when_its_audit_row_cannot_be_written() {
+    let pki = Pki::new();
+    let Some(app) = token_app(Backend::Postgres, &pki).await else {
+        return;
+    };
+    let token = pki.token("clinic-a", ALL_SCOPES, 300);
+    let mut c = client(&app, &pki.credentials(Some(token), None)).await;
+    let s = stream_session(&mut c, "p-closed", "walk").await.unwrap();
+    let read = |c: &mut GaitClient| {
+        let mut c = c.clone();
+        let id = s.session_id.clone();
+        async move {
+            c.get_session(pb::GetSessionRequest { session_id: id })
+                .await
+        }
+    };
+    assert!(read(&mut c).await.is_ok());
+    // The audit table goes away under the server.
+    let raw = sqlx::AnyPool::connect(&app.postgres_url().unwrap())
+        .await
+        .unwrap();
+    sqlx::query("ALTER TABLE audit_events RENAME TO audit_events_away")
+        .execute(&raw)
+        .await
+        .unwrap();
+    let e = read(&mut c).await.unwrap_err();
+    assert_eq!(e.code(), Code::Unavailable);
+    assert_eq!(reason_of(&e).as_deref(), Some("AUDIT_UNAVAILABLE"));
+    assert!(!e.message().contains("p-closed"));
+    sqlx::query("ALTER TABLE audit_events_away RENAME TO audit_events")
+        .execute(&raw)
+        .await
+        .unwrap();
+    raw.close().await;
+    assert!(
+        read(&mut c).await.is_ok(),
+        "answered again once the log is back"
+    );
+    app.finish().await;
+}
