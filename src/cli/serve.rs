@@ -5,7 +5,7 @@ use anyhow::{Context, Result, bail};
 use clap::{Args, ValueEnum};
 use gaitq::grpc::auth::{JwksSource, JwtConfig, JwtVerifier, exposure};
 use gaitq::grpc::{LogKey, ServerConfig, TlsConfig, serve_with_ops};
-use gaitq::storage::{DatabaseUrl, Store};
+use gaitq::storage::{DatabaseUrl, Lease, Store};
 use std::net::SocketAddr;
 use std::path::PathBuf;
 use std::time::Duration;
@@ -35,6 +35,21 @@ pub struct ServeArgs {
     /// Seconds between saves of an open session's counts.
     #[arg(long, env = "GAITQ_CHECKPOINT_SECONDS", default_value_t = 5.0)]
     pub checkpoint_seconds: f64,
+    /// Save an open session as soon as this many of its frames are unsaved.
+    #[arg(long, env = "GAITQ_CHECKPOINT_FRAMES", default_value_t = 8192)]
+    pub checkpoint_frames: usize,
+    /// While the database fails, streams go on until this many of their frames are unsaved.
+    #[arg(long, env = "GAITQ_MAX_UNSAVED_FRAMES", default_value_t = 30_000)]
+    pub max_unsaved_frames: usize,
+    /// This server's id, which holds its sessions' leases (default: host name and port).
+    #[arg(long, env = "GAITQ_SERVER_ID")]
+    pub server_id: Option<String>,
+    /// Seconds a session's lease lasts unless its server renews it.
+    #[arg(long, env = "GAITQ_LEASE_SECONDS", default_value_t = 30.0)]
+    pub lease_seconds: f64,
+    /// Seconds after which a connection is closed once its streams end (spreads gateways over new servers).
+    #[arg(long, env = "GAITQ_MAX_CONNECTION_AGE")]
+    pub max_connection_age: Option<f64>,
     #[command(flatten)]
     pub security: SecurityArgs,
 }
@@ -154,9 +169,23 @@ pub fn serve(args: ServeArgs) -> Result<()> {
         max_batch_frames: args.max_batch_frames.max(1),
         drain: seconds(args.drain_seconds, "drain-seconds")?,
         checkpoint_interval: seconds(args.checkpoint_seconds, "checkpoint-seconds")?,
+        checkpoint_frames: args.checkpoint_frames.max(1),
+        max_unsaved_frames: args.max_unsaved_frames,
+        max_connection_age: args
+            .max_connection_age
+            .map(|s| seconds(s, "max-connection-age"))
+            .transpose()?,
         tls,
         log_key: sec.log_key.as_deref().map(LogKey::new),
         ..ServerConfig::default()
+    };
+    let lease = Lease {
+        owner: args
+            .server_id
+            .clone()
+            .unwrap_or_else(|| format!("{}:{}", host_name(), args.listen.port()))
+            .into(),
+        duration: seconds(args.lease_seconds, "lease-seconds")?,
     };
     runtime()?.block_on(async move {
         if !sources.is_empty() {
@@ -171,7 +200,7 @@ pub fn serve(args: ServeArgs) -> Result<()> {
             config.auth.jwt = Some(jwt);
         }
         config.auth.client_certificates = sec.client_ca.is_some();
-        let store = open_store(&args.database.database).await?;
+        let store = open_store(&args.database.database).await?.with_lease(lease);
         let listener = tokio::net::TcpListener::bind(args.listen)
             .await
             .with_context(|| format!("listening on {}", args.listen))?;
@@ -230,4 +259,14 @@ fn shutdown_signal() -> Result<impl std::future::Future<Output = ()> + Send + 's
             let _ = tokio::signal::ctrl_c().await;
         })
     }
+}
+
+/// The machine's name, for the default server id.
+fn host_name() -> String {
+    std::fs::read_to_string("/proc/sys/kernel/hostname")
+        .map(|h| h.trim().to_owned())
+        .ok()
+        .filter(|h| !h.is_empty())
+        .or_else(|| std::env::var("HOSTNAME").ok())
+        .unwrap_or_else(|| "gaitq".to_owned())
 }

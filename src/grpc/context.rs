@@ -4,7 +4,7 @@
 use super::auth::{AuthConfig, Authentication, Principal, Refusal, Scope};
 use super::error::{ServiceError, reason_of};
 use super::lifecycle::Lifecycle;
-use crate::session::Sessions;
+use crate::session::{Limits, Sessions};
 use crate::storage::{Action, AuditEvent, Store};
 use crate::sys::clock::now_us;
 use std::time::Duration;
@@ -21,6 +21,14 @@ pub struct ServerConfig {
     pub drain: Duration,
     /// How often an open session's counts are saved while it streams.
     pub checkpoint_interval: Duration,
+    /// A session checkpoints as soon as this many frames are unsaved.
+    pub checkpoint_frames: usize,
+    /// While the database fails, a stream goes on until this many frames
+    /// are unsaved.
+    pub max_unsaved_frames: usize,
+    /// Close connections this old (after their streams end), so long-lived
+    /// gateway connections spread over new servers; `None`: never.
+    pub max_connection_age: Option<Duration>,
     /// How callers authenticate; the default is none (loopback only).
     pub auth: AuthConfig,
     /// TLS for the gRPC port; `None`: plaintext.
@@ -55,7 +63,10 @@ impl Default for ServerConfig {
             max_batch_frames: 1000,
             max_calibration_frames: 60_000,
             drain: Duration::from_secs(3),
-            checkpoint_interval: Duration::from_secs(5),
+            checkpoint_interval: Limits::default().checkpoint_every,
+            checkpoint_frames: Limits::default().checkpoint_frames,
+            max_unsaved_frames: Limits::default().max_unsaved_frames,
+            max_connection_age: None,
             auth: AuthConfig::default(),
             tls: None,
             log_key: None,
@@ -76,7 +87,14 @@ impl Context {
     /// Must run inside a Tokio runtime: it starts the checkpoint writer.
     pub fn new(store: Store, config: ServerConfig, lifecycle: Lifecycle) -> Self {
         Context {
-            sessions: Sessions::start(store.clone(), config.checkpoint_interval),
+            sessions: Sessions::start(
+                store.clone(),
+                Limits {
+                    checkpoint_every: config.checkpoint_interval,
+                    checkpoint_frames: config.checkpoint_frames.max(1),
+                    max_unsaved_frames: config.max_unsaved_frames,
+                },
+            ),
             store,
             config,
             lifecycle,

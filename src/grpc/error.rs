@@ -42,8 +42,12 @@ pub enum Reason {
     TooManyFrames,
     /// The server is shutting down: retry on another instance or later.
     ShuttingDown,
-    /// The database failed; the server log has the details.
+    /// The database failed for a reason that will not pass by itself (a
+    /// bug, corrupt data); the server log has the details.
     StorageFailure,
+    /// The database is unreachable, busy, read-only or full for now:
+    /// retry later (the `RetryInfo` says when).
+    StorageUnavailable,
     /// The call carries no valid identity; says why (`TOKEN_EXPIRED`, …).
     Unauthenticated(Refusal),
     /// The caller lacks the scope the call needs.
@@ -67,6 +71,7 @@ impl Reason {
             Reason::TooManyFrames => "TOO_MANY_FRAMES",
             Reason::ShuttingDown => "SHUTTING_DOWN",
             Reason::StorageFailure => "STORAGE_FAILURE",
+            Reason::StorageUnavailable => "STORAGE_UNAVAILABLE",
             Reason::Unauthenticated(r) => r.as_str(),
             Reason::MissingScope => "MISSING_SCOPE",
             Reason::AuditUnavailable => "AUDIT_UNAVAILABLE",
@@ -196,6 +201,9 @@ impl ServiceError {
                 field("resume_session_id"),
                 text,
             ),
+            OpenError::Held { .. } => {
+                Self::precondition(Reason::SessionStillOpen, field("resume_session_id"), text)
+            }
             OpenError::Storage(e) => ServiceError::Storage(e),
         }
     }
@@ -262,12 +270,22 @@ impl From<ServiceError> for Status {
             ),
             ServiceError::Storage(inner) => {
                 // The cause chain goes to the log, not to the client.
-                tracing::error!(error = %inner, source = ?std::error::Error::source(&inner), "storage failure");
-                Status::with_error_details(
-                    Code::Internal,
-                    "internal storage error; the server log has the details",
-                    info(Reason::StorageFailure, ""),
-                )
+                tracing::error!(error = %inner, source = ?std::error::Error::source(&inner), retryable = inner.is_retryable(), "storage failure");
+                if inner.is_retryable() {
+                    let mut details = info(Reason::StorageUnavailable, "");
+                    details.set_retry_info(Some(RETRY_AFTER));
+                    Status::with_error_details(
+                        Code::Unavailable,
+                        "the database is unavailable; retry later",
+                        details,
+                    )
+                } else {
+                    Status::with_error_details(
+                        Code::Internal,
+                        "internal storage error; the server log has the details",
+                        info(Reason::StorageFailure, ""),
+                    )
+                }
             }
         }
     }

@@ -142,6 +142,7 @@ async fn finish_detached(open: Open, status: SessionStatus) -> Result<SessionRec
         Err(join) => Err(StorageError::NotSaved {
             what: "the session".into(),
             reason: join.to_string(),
+            retryable: false,
         }),
     }
 }
@@ -225,9 +226,10 @@ fn responses(
                     Ok(batch) => {
                         let first = st.batches.message_no() == 2;
                         let open = st.slot.0.as_mut().expect("checked at the top");
-                        let out = answer(&mut open.live, &batch, first);
+                        let mut out = answer(&mut open.live, &batch, first);
                         match open.live.maybe_checkpoint().await {
                             Ok(()) => {
+                                out.durable_seq = open.live.durable_seq();
                                 let angles = pb::joint_angles_response::Msg::Angles(out);
                                 return Some((
                                     Ok(pb::JointAnglesResponse { msg: Some(angles) }),

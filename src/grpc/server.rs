@@ -59,6 +59,18 @@ pub async fn serve_with_ops(
     shutdown: impl Future<Output = ()> + Send + 'static,
 ) -> Result<(), ServeError> {
     install_crypto_provider();
+    // The sessions this server held when it last stopped (killed, say) are
+    // resumable at once, by any server.
+    match store.interrupt_owned().await {
+        Ok(0) => {}
+        Ok(n) => tracing::warn!(
+            sessions = n,
+            "sessions left open by this server's last run are now interrupted"
+        ),
+        Err(e) => {
+            tracing::error!(error = %e, "could not mark this server's earlier sessions interrupted")
+        }
+    }
     let (lifecycle, control) = Lifecycle::new();
     let drain = config.drain;
 
@@ -71,6 +83,7 @@ pub async fn serve_with_ops(
         .register_encoded_file_descriptor_set(tonic_health::pb::FILE_DESCRIPTOR_SET)
         .build_v1()?;
     let authenticator = Authenticator::new(config.auth.clone());
+    let max_connection_age = config.max_connection_age;
     let tls = config.tls.clone();
     let service = InterceptedService::new(
         GaitServiceServer::new(GaitServiceImpl::new(Context::new(store, config, lifecycle)))
@@ -126,6 +139,11 @@ pub async fn serve_with_ops(
                 .client_auth_optional(!tls.require_client_cert);
         }
         builder = builder.tls_config(t)?;
+    }
+    // GOAWAY after this long: a gateway's connection moves to new servers
+    // after a scale-up; streams in flight finish (no grace cut-off).
+    if let Some(age) = max_connection_age {
+        builder = builder.max_connection_age(age);
     }
     let served = builder
         .max_concurrent_streams(Some(4096))

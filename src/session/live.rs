@@ -16,9 +16,6 @@ use std::time::{Duration, Instant};
 use tokio::sync::Semaphore;
 use tracing::{Span, info, warn};
 
-/// Frames per stored chunk at most (128 bytes each).
-const CHUNK_FRAMES: usize = 8192;
-
 /// The gait figures cover at most the last this many frames of a session
 /// (an hour at 100 Hz), which bounds the memory and time they take.
 const MAX_ANALYSIS_FRAMES: usize = 360_000;
@@ -28,23 +25,51 @@ const MAX_ANALYSIS_FRAMES: usize = 360_000;
 #[derive(Clone, Debug)]
 pub struct Sessions {
     checkpoints: CheckpointWriter,
+    /// Renews the leases of this server's open sessions until dropped.
+    _renewer: Arc<Renewer>,
     /// One turn per core for the gait figures of ending sessions.
     figures: Arc<Semaphore>,
-    checkpoint_every: Duration,
+    limits: Limits,
+}
+
+/// When a live session checkpoints, and how much it may hold unsaved.
+#[derive(Clone, Copy, Debug)]
+pub struct Limits {
+    /// A checkpoint at least this often while frames arrive.
+    pub checkpoint_every: Duration,
+    /// A checkpoint as soon as this many frames are unsaved (also the
+    /// largest stored chunk).
+    pub checkpoint_frames: usize,
+    /// While the database fails, a stream goes on answering until this
+    /// many accepted frames are unsaved; then it ends with UNAVAILABLE.
+    pub max_unsaved_frames: usize,
+}
+
+impl Default for Limits {
+    fn default() -> Self {
+        Limits {
+            checkpoint_every: Duration::from_secs(5),
+            checkpoint_frames: 8192,
+            // Five minutes at 100 Hz, 3.8 MB.
+            max_unsaved_frames: 30_000,
+        }
+    }
 }
 
 impl Sessions {
     /// Must run inside a Tokio runtime: it starts the checkpoint writer on
     /// `store`'s database.
-    pub fn start(store: Store, checkpoint_every: Duration) -> Sessions {
+    pub fn start(store: Store, limits: Limits) -> Sessions {
         // Sessions spread their checkpoints over the interval, so a round
         // gathers about a twentieth of the open sessions.
-        let linger = (checkpoint_every / 20).min(Duration::from_millis(250));
+        let linger = (limits.checkpoint_every / 20).min(Duration::from_millis(250));
         let cores = std::thread::available_parallelism().map_or(1, usize::from);
+        let renewer = Renewer(tokio::spawn(renew_leases(store.clone())));
         Sessions {
+            _renewer: Arc::new(renewer),
             checkpoints: CheckpointWriter::spawn(store, linger),
             figures: Arc::new(Semaphore::new(cores)),
-            checkpoint_every,
+            limits,
         }
     }
 
@@ -62,9 +87,14 @@ impl Sessions {
         // Sessions that start together spread their first checkpoint over
         // the interval instead of writing all at once.
         let next_checkpoint = self
+            .limits
             .checkpoint_every
             .mul_f64(0.5 + spread(&record.session_id));
+        // Whatever was accepted before (a resumed session) is stored.
+        let durable_seq = record.state.gate.seen().last().unwrap_or(0);
         Live {
+            durable_seq,
+            in_flight_upto: durable_seq,
             shared: self.clone(),
             store,
             record,
@@ -79,6 +109,29 @@ impl Sessions {
     }
 }
 
+/// The task that renews leases; it stops with the last clone of its
+/// [`Sessions`].
+#[derive(Debug)]
+struct Renewer(tokio::task::JoinHandle<()>);
+
+impl Drop for Renewer {
+    fn drop(&mut self) {
+        self.0.abort();
+    }
+}
+
+/// Renews this server's leases three times per lease period, so that an
+/// idle stream (no frames, so no checkpoints) keeps its session.
+async fn renew_leases(store: Store) {
+    let period = store.lease().duration / 3;
+    loop {
+        tokio::time::sleep(period).await;
+        if let Err(e) = store.renew_leases().await {
+            warn!(error = %e, "the leases of open sessions were not renewed");
+        }
+    }
+}
+
 /// A session that is streaming.
 pub struct Live {
     shared: Sessions,
@@ -87,6 +140,10 @@ pub struct Live {
     solver: Solver,
     span: Span,
     close_audit: Option<AuditEvent>,
+    /// Every accepted frame up to this seq is committed.
+    durable_seq: u64,
+    /// The last accepted seq when the checkpoint in flight was handed over.
+    in_flight_upto: u64,
     /// Accepted frames not yet handed to a checkpoint.
     pending: Vec<StoredFrame>,
     checkpoint: Option<PendingCheckpoint>,
@@ -117,35 +174,41 @@ impl Live {
         }
     }
 
+    /// Every accepted frame up to this seq is committed to the database.
+    pub fn durable_seq(&self) -> u64 {
+        self.durable_seq
+    }
+
     /// Checkpoints in the background, one at a time, by time or by size; a
-    /// stream that outruns the storage waits for the write in flight.
+    /// stream that outruns the storage waits for the write in flight. A
+    /// failed checkpoint gives its frames back to be saved with the next
+    /// one; while the failure may pass (the database unreachable, say) the
+    /// stream goes on until `max_unsaved_frames` are unsaved.
     pub async fn maybe_checkpoint(&mut self) -> Result<(), StorageError> {
-        if self.pending.len() >= 4 * CHUNK_FRAMES
+        let limits = self.shared.limits;
+        if let Some(p) = self.checkpoint.as_mut()
+            && let Some(r) = p.try_result()
+        {
+            self.checkpoint = None;
+            self.settled(r)?;
+        }
+        if self.pending.len() >= 4 * limits.checkpoint_frames
             && let Some(p) = self.checkpoint.take()
         {
-            settle(p.result().await, &mut self.pending)?;
+            self.settled(p.result().await)?;
         }
         let due = self.last_checkpoint.elapsed() >= self.next_checkpoint
-            || self.pending.len() >= CHUNK_FRAMES;
-        if !due {
+            || self.pending.len() >= limits.checkpoint_frames;
+        if !due || self.checkpoint.is_some() {
             return Ok(());
         }
-        if let Some(p) = self.checkpoint.as_mut() {
-            match p.try_result() {
-                // Still in flight: the next batch asks again.
-                None => return Ok(()),
-                Some(r) => {
-                    self.checkpoint = None;
-                    settle(r, &mut self.pending)?;
-                }
-            }
-        }
         self.last_checkpoint = Instant::now();
-        self.next_checkpoint = self.shared.checkpoint_every;
+        self.next_checkpoint = limits.checkpoint_every;
         // The next checkpoint will hold about as many frames as this one.
-        let urgent = self.pending.len() >= CHUNK_FRAMES;
+        let urgent = self.pending.len() >= limits.checkpoint_frames;
         let next = Vec::with_capacity(self.pending.len());
         let frames = std::mem::replace(&mut self.pending, next);
+        self.in_flight_upto = self.record.state.gate.seen().last().unwrap_or(0);
         self.checkpoint = Some(self.shared.checkpoints.submit(
             &self.store,
             self.record.clone(),
@@ -153,6 +216,24 @@ impl Live {
             urgent,
         ));
         Ok(())
+    }
+
+    /// A checkpoint's end: its frames are durable, or back in `pending`.
+    fn settled(&mut self, result: CheckpointResult) -> Result<(), StorageError> {
+        match settle(result, &mut self.pending) {
+            Ok(()) => {
+                self.durable_seq = self.in_flight_upto;
+                Ok(())
+            }
+            Err(e)
+                if e.is_retryable()
+                    && self.pending.len() < self.shared.limits.max_unsaved_frames =>
+            {
+                warn!(parent: &self.span, error = %e, unsaved = self.pending.len(), "a checkpoint failed; its frames wait for the next one");
+                Ok(())
+            }
+            Err(e) => Err(e),
+        }
     }
 
     /// The final save, with the session's gait figures.

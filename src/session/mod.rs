@@ -8,6 +8,6 @@ pub mod open;
 mod record;
 mod rules;
 
-pub use live::{Ingested, Live, Sessions};
+pub use live::{Ingested, Limits, Live, Sessions};
 pub use record::{SessionRecord, SessionStatus};
 pub use rules::{Admission, FrameGate, FrameOutcome, RawFrame, SeqSet, SessionState};

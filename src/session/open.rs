@@ -52,6 +52,11 @@ pub enum OpenError {
         session_id: String,
         status: SessionStatus,
     },
+    #[error(
+        "resume_session_id: session `{session_id}` is open on a server whose lease on it runs until {}; retry after that, or resume it there",
+        crate::sys::clock::rfc3339(*until_us)
+    )]
+    Held { session_id: String, until_us: i64 },
     #[error(transparent)]
     Storage(#[from] StorageError),
 }
@@ -154,6 +159,7 @@ async fn create(
         status: SessionStatus::Open,
         started_at_us: now_us(),
         ended_at_us: None,
+        lease_expires_us: now_us() + store.lease().duration.as_micros() as i64,
         state: SessionState::default(),
     };
     store
@@ -188,6 +194,12 @@ async fn resume(
         session_id: session_id.to_owned(),
         status,
     };
+    if record.status == SessionStatus::Open {
+        return Err(OpenError::Held {
+            session_id: session_id.to_owned(),
+            until_us: record.lease_expires_us,
+        });
+    }
     if record.status != SessionStatus::Interrupted {
         return Err(not_resumable(record.status));
     }
@@ -203,6 +215,7 @@ async fn resume(
     }
     record.status = SessionStatus::Open;
     record.ended_at_us = None;
+    record.lease_expires_us = now_us() + store.lease().duration.as_micros() as i64;
     Ok((record, Solver::new(&cal.calibration)))
 }
 
@@ -239,6 +252,7 @@ mod tests {
             status: SessionStatus::Interrupted,
             started_at_us: 0,
             ended_at_us: Some(1),
+            lease_expires_us: 0,
             state: SessionState::default(),
         };
         store.create_session(&record, None).await.unwrap();
@@ -281,7 +295,7 @@ mod tests {
             (SessionStatus::Open, None)
         );
         match open(&store, &resume_of("s"), None).await {
-            Err(OpenError::NotResumable { status, .. }) => assert_eq!(status, SessionStatus::Open),
+            Err(OpenError::Held { until_us, .. }) => assert!(until_us > now_us()),
             other => panic!("{:?}", other.map(|(r, _)| r.status)),
         }
     }

@@ -39,5 +39,8 @@ pub struct SessionRecord {
     pub status: SessionStatus,
     pub started_at_us: i64,
     pub ended_at_us: Option<i64>,
+    /// While a server streams it: when its lease expires unless renewed
+    /// (µs since the epoch); 0 otherwise.
+    pub lease_expires_us: i64,
     pub state: SessionState,
 }

@@ -66,6 +66,7 @@ fn writer_gone() -> StorageError {
     StorageError::NotSaved {
         what: "a checkpoint".into(),
         reason: "the checkpoint writer stopped".into(),
+        retryable: false,
     }
 }
 
@@ -154,18 +155,27 @@ async fn write_round(store: &Store, round: Vec<Job>) {
     let saved = store.save_sessions_with_frames(&items).await;
     drop(items);
     match saved {
-        Ok(()) => {
-            for job in round {
-                let _ = job.done.send(Ok(()));
+        Ok(held) => {
+            for (job, held) in round.into_iter().zip(held) {
+                let result = if held {
+                    Ok(())
+                } else {
+                    let e = StorageError::LeaseLost {
+                        session_id: job.record.session_id.clone(),
+                    };
+                    Err((e, job.frames))
+                };
+                let _ = job.done.send(result);
             }
         }
         Err(e) => {
             warn!(error = %e, checkpoints = round.len(), "a checkpoint round failed; its frames go back to their sessions");
-            let reason = e.to_string();
+            let (reason, retryable) = (e.to_string(), e.is_retryable());
             for job in round {
                 let e = StorageError::NotSaved {
                     what: format!("the checkpoint of session {}", job.record.session_id),
                     reason: reason.clone(),
+                    retryable,
                 };
                 let _ = job.done.send(Err((e, job.frames)));
             }

@@ -42,7 +42,58 @@ pub enum StorageError {
         reason: String,
     },
     #[error("{what} was not saved: {reason}")]
-    NotSaved { what: String, reason: String },
+    NotSaved {
+        what: String,
+        reason: String,
+        /// Whether the cause may pass (see [`StorageError::is_retryable`]).
+        retryable: bool,
+    },
+    #[error("session {session_id} is held by another server now")]
+    LeaseLost { session_id: String },
+}
+
+impl StorageError {
+    /// Whether the failure may pass by itself, so that the same call may
+    /// succeed later: the database unreachable or restarting, a pool
+    /// timeout, a serialization conflict or deadlock, a busy, read-only,
+    /// full or unopenable SQLite file. Anything else is a bug or corrupt
+    /// data.
+    pub fn is_retryable(&self) -> bool {
+        match self {
+            StorageError::Database(e) => retryable(e),
+            StorageError::Migrate(sqlx::migrate::MigrateError::Execute(e)) => retryable(e),
+            StorageError::NotSaved { retryable, .. } => *retryable,
+            _ => false,
+        }
+    }
+}
+
+fn retryable(e: &sqlx::Error) -> bool {
+    match e {
+        sqlx::Error::Io(_)
+        | sqlx::Error::Tls(_)
+        | sqlx::Error::Protocol(_)
+        | sqlx::Error::PoolTimedOut
+        | sqlx::Error::PoolClosed
+        | sqlx::Error::WorkerCrashed => true,
+        sqlx::Error::Database(d) => match d.code().as_deref() {
+            // PostgreSQL's SQLSTATE: connection exception, insufficient
+            // resources, operator intervention (a shutdown), serialization
+            // failure, deadlock, read-only transaction.
+            Some(c) if c.len() == 5 => {
+                ["08", "53", "57"].iter().any(|p| c.starts_with(p))
+                    || ["40001", "40P01", "25006"].contains(&c)
+            }
+            // SQLite's result codes (an extended code keeps the primary
+            // one in its low byte): BUSY, LOCKED, READONLY, IOERR, FULL,
+            // CANTOPEN.
+            Some(c) => c
+                .parse::<i64>()
+                .is_ok_and(|n| matches!(n & 0xff, 5 | 6 | 8 | 10 | 13 | 14)),
+            None => false,
+        },
+        _ => false,
+    }
 }
 
 type Result<T, E = StorageError> = std::result::Result<T, E>;
@@ -59,6 +110,25 @@ pub struct Store {
     pool: AnyPool,
     backend: Backend,
     tenant: String,
+    lease: Lease,
+}
+
+/// Who holds the sessions this store opens, and for how long a lease
+/// lasts unless renewed.
+#[derive(Clone, Debug)]
+pub struct Lease {
+    /// This server's id (stable across its restarts).
+    pub owner: std::sync::Arc<str>,
+    pub duration: Duration,
+}
+
+impl Default for Lease {
+    fn default() -> Self {
+        Lease {
+            owner: "".into(),
+            duration: Duration::from_secs(30),
+        }
+    }
 }
 
 impl Store {
@@ -118,6 +188,7 @@ impl Store {
             pool,
             backend,
             tenant: DEFAULT_TENANT.to_owned(),
+            lease: Lease::default(),
         })
     }
 
@@ -133,6 +204,26 @@ impl Store {
     #[cfg(test)]
     pub(crate) fn pool(&self) -> &AnyPool {
         &self.pool
+    }
+
+    /// The same database, its sessions held under `lease`.
+    pub fn with_lease(&self, lease: Lease) -> Store {
+        Store {
+            lease,
+            ..self.clone()
+        }
+    }
+
+    pub fn lease(&self) -> &Lease {
+        &self.lease
+    }
+
+    fn owner(&self) -> &str {
+        &self.lease.owner
+    }
+
+    fn lease_us(&self) -> i64 {
+        self.lease.duration.as_micros() as i64
     }
 
     /// The tenant (clinic) every query of this store is confined to.

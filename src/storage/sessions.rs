@@ -4,6 +4,7 @@ use super::audit::{self, AuditEvent};
 use super::records::SessionBody;
 use super::{Cursor, FRAME_BYTES, Result, StorageError, Store, StoredFrame};
 use crate::session::{SessionRecord, SessionStatus};
+use crate::sys::clock::now_us;
 use sqlx::Row;
 use sqlx::any::AnyRow;
 
@@ -11,7 +12,7 @@ macro_rules! select_sessions {
     ($rest:literal) => {
         concat!(
             "SELECT session_id, patient_id, calibration_id, label, status, started_at_us, ended_at_us, \
-             frames_accepted, frames_rejected, frames_duplicate, state FROM sessions ",
+             frames_accepted, frames_rejected, frames_duplicate, state, lease_expires_us FROM sessions ",
             $rest
         )
     };
@@ -29,8 +30,9 @@ impl Store {
         let mut tx = self.pool.begin().await?;
         sqlx::query(
             "INSERT INTO sessions (tenant_id, session_id, patient_id, calibration_id, label, status, \
-             started_at_us, ended_at_us, frames_accepted, frames_rejected, frames_duplicate, state) \
-             VALUES ($1, $2, $3, $4, $5, $6, $7, $8, $9, $10, $11, $12)",
+             started_at_us, ended_at_us, frames_accepted, frames_rejected, frames_duplicate, state, \
+             owner_id, lease_expires_us) \
+             VALUES ($1, $2, $3, $4, $5, $6, $7, $8, $9, $10, $11, $12, $13, $14)",
         )
         .bind(&self.tenant)
         .bind(&s.session_id)
@@ -44,6 +46,8 @@ impl Store {
         .bind(s.state.rejected as i64)
         .bind(s.state.duplicate as i64)
         .bind(state_json(&s.state))
+        .bind(self.owner())
+        .bind(now_us() + self.lease_us())
         .execute(&mut *tx)
         .await?;
         if let Some(e) = audit {
@@ -68,16 +72,26 @@ impl Store {
         frames: &[StoredFrame],
         audit: Option<&AuditEvent>,
     ) -> Result<()> {
-        self.save_sessions(&[(&self.tenant, s, frames)], audit)
-            .await
+        let held = self
+            .save_sessions(&[(&self.tenant, s, frames)], audit)
+            .await?;
+        if held == [true] {
+            Ok(())
+        } else {
+            Err(StorageError::LeaseLost {
+                session_id: s.session_id.clone(),
+            })
+        }
     }
 
     /// Saves several sessions, each of its tenant and with its newly
-    /// accepted frames, in one transaction: all of them or none.
+    /// accepted frames, in one transaction: all of them or none. A session
+    /// that this server no longer holds (another one took it over after its
+    /// lease expired) is left as it is: its entry in the answer is `false`.
     pub async fn save_sessions_with_frames(
         &self,
         sessions: &[(&str, &SessionRecord, &[StoredFrame])],
-    ) -> Result<()> {
+    ) -> Result<Vec<bool>> {
         self.save_sessions(sessions, None).await
     }
 
@@ -85,10 +99,39 @@ impl Store {
         &self,
         sessions: &[(&str, &SessionRecord, &[StoredFrame])],
         audit: Option<&AuditEvent>,
-    ) -> Result<()> {
+    ) -> Result<Vec<bool>> {
         let mut tx = self.pool.begin().await?;
         let mut data = Vec::new();
+        let mut held = Vec::with_capacity(sessions.len());
+        let lease_until = now_us() + self.lease_us();
         for (tenant, s, frames) in sessions {
+            // The counts first, and only if this server holds the session;
+            // an open session's lease is renewed, an ended one's dropped
+            // (its owner stays, to save its gait figures after it).
+            let open = s.status == SessionStatus::Open;
+            let updated = sqlx::query(
+                "UPDATE sessions SET status = $3, ended_at_us = $4, frames_accepted = $5, \
+                 frames_rejected = $6, frames_duplicate = $7, state = $8, \
+                 owner_id = $10, lease_expires_us = $11 \
+                 WHERE tenant_id = $1 AND session_id = $2 AND owner_id = $9",
+            )
+            .bind(*tenant)
+            .bind(&s.session_id)
+            .bind(s.status.as_str())
+            .bind(s.ended_at_us)
+            .bind(s.state.accepted as i64)
+            .bind(s.state.rejected as i64)
+            .bind(s.state.duplicate as i64)
+            .bind(state_json(&s.state))
+            .bind(self.owner())
+            .bind(self.owner())
+            .bind(if open { lease_until } else { 0 })
+            .execute(&mut *tx)
+            .await?;
+            held.push(updated.rows_affected() == 1);
+            if updated.rows_affected() != 1 {
+                continue;
+            }
             if let Some(first) = frames.first() {
                 data.clear();
                 data.reserve(frames.len() * FRAME_BYTES);
@@ -106,44 +149,67 @@ impl Store {
                 .execute(&mut *tx)
                 .await?;
             }
-            sqlx::query(
-                "UPDATE sessions SET status = $3, ended_at_us = $4, frames_accepted = $5, \
-                 frames_rejected = $6, frames_duplicate = $7, state = $8 \
-                 WHERE tenant_id = $1 AND session_id = $2",
-            )
-            .bind(*tenant)
-            .bind(&s.session_id)
-            .bind(s.status.as_str())
-            .bind(s.ended_at_us)
-            .bind(s.state.accepted as i64)
-            .bind(s.state.rejected as i64)
-            .bind(s.state.duplicate as i64)
-            .bind(state_json(&s.state))
-            .execute(&mut *tx)
-            .await?;
         }
-        if let Some(e) = audit {
+        if let Some(e) = audit
+            && held.iter().all(|h| *h)
+        {
             audit::insert(&mut tx, e).await?;
         }
         tx.commit().await?;
-        Ok(())
+        Ok(held)
     }
 
-    /// Reopens an interrupted session for a resuming stream, with its audit
-    /// row in the same transaction; `false` (and nothing written) if it is
-    /// not, or no longer, interrupted.
+    /// Renews the leases of every session this server holds open (of all
+    /// tenants); how many.
+    pub async fn renew_leases(&self) -> Result<u64> {
+        let done = sqlx::query(
+            "UPDATE sessions SET lease_expires_us = $1 WHERE owner_id = $2 AND status = 'open'",
+        )
+        .bind(now_us() + self.lease_us())
+        .bind(self.owner())
+        .execute(&self.pool)
+        .await?;
+        Ok(done.rows_affected())
+    }
+
+    /// Marks every session this server held open as interrupted (of all
+    /// tenants): at start, after a crash, they are resumable at once.
+    pub async fn interrupt_owned(&self) -> Result<u64> {
+        if self.owner().is_empty() {
+            return Ok(0);
+        }
+        let done = sqlx::query(
+            "UPDATE sessions SET status = 'interrupted', ended_at_us = $1, owner_id = '', \
+             lease_expires_us = 0 WHERE owner_id = $2 AND status = 'open'",
+        )
+        .bind(now_us())
+        .bind(self.owner())
+        .execute(&self.pool)
+        .await?;
+        Ok(done.rows_affected())
+    }
+
+    /// Reopens an interrupted session (or an open one whose lease has
+    /// expired) for a resuming stream, under this server's lease, with its
+    /// audit row in the same transaction; `false` (and nothing written) if
+    /// it is not, or no longer, resumable.
     pub async fn reopen_session(
         &self,
         session_id: &str,
         audit: Option<&AuditEvent>,
     ) -> Result<bool> {
         let mut tx = self.pool.begin().await?;
+        let now = now_us();
         let done = sqlx::query(
-            "UPDATE sessions SET status = 'open', ended_at_us = NULL \
-             WHERE tenant_id = $1 AND session_id = $2 AND status = 'interrupted'",
+            "UPDATE sessions SET status = 'open', ended_at_us = NULL, owner_id = $3, \
+             lease_expires_us = $4 WHERE tenant_id = $1 AND session_id = $2 \
+             AND (status = 'interrupted' OR (status = 'open' AND lease_expires_us < $5))",
         )
         .bind(&self.tenant)
         .bind(session_id)
+        .bind(self.owner())
+        .bind(now + self.lease_us())
+        .bind(now)
         .execute(&mut *tx)
         .await?;
         if done.rows_affected() != 1 {
@@ -216,14 +282,32 @@ fn session_from_row(r: &AnyRow) -> Result<SessionRecord> {
     let state = body
         .into_state(count(7)?, count(8)?, count(9)?)
         .map_err(corrupt)?;
+    let lease_expires_us: i64 = r.try_get(11)?;
+    // An open session whose server stopped renewing its lease is
+    // interrupted: it ended when its lease did.
+    let expired = status == SessionStatus::Open && lease_expires_us < now_us();
+    let ended_at_us: Option<i64> = r.try_get(6)?;
     Ok(SessionRecord {
         session_id: session_id.clone(),
         patient_id: r.try_get(1)?,
         calibration_id: r.try_get(2)?,
         label: r.try_get(3)?,
-        status,
+        status: if expired {
+            SessionStatus::Interrupted
+        } else {
+            status
+        },
         started_at_us: r.try_get(5)?,
-        ended_at_us: r.try_get(6)?,
+        ended_at_us: if expired {
+            Some(lease_expires_us)
+        } else {
+            ended_at_us
+        },
+        lease_expires_us: if status == SessionStatus::Open && !expired {
+            lease_expires_us
+        } else {
+            0
+        },
         state,
     })
 }

@@ -3,6 +3,7 @@
 mod app;
 mod cli;
 mod errors;
+mod faults;
 mod formats;
 mod gait;
 mod invariance;

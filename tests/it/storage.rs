@@ -27,6 +27,7 @@ async fn open_session(store: &Store, id: &str, calibration_id: &str) -> SessionR
         status: SessionStatus::Open,
         started_at_us: 1,
         ended_at_us: None,
+        lease_expires_us: 0,
         state: Default::default(),
     };
     store.create_session(&record, None).await.unwrap();
@@ -59,24 +60,33 @@ async fn checkpoints_are_saved_together_or_not_at_all(b: Backend) {
     assert_eq!(stored(&store, "s-a").await, (frames(1..=10), 10));
     assert_eq!(stored(&store, "s-b").await, (frames(1..=5), 5));
 
-    // A session the database does not know fails its round: the other
-    // session's checkpoint in the same round is not saved either, and each
-    // gets back exactly the frames it handed over.
+    // A checkpoint the database refuses (a chunk stored before, sent again)
+    // fails its round: the other session's checkpoint in the same round is
+    // not saved either, and each gets back exactly the frames it handed
+    // over.
     a.state.accepted = 20;
-    let mut ghost = a.clone();
-    ghost.session_id = "s-ghost".into();
     let pa = writer.submit(&store, a.clone(), frames(11..=20), false);
-    let pg = writer.submit(&store, ghost, frames(1..=3), false);
+    let pg = writer.submit(&store, b2.clone(), frames(1..=3), false);
     let (ea, back_a) = pa.result().await.unwrap_err();
     let (_, back_g) = pg.result().await.unwrap_err();
     assert_eq!(back_a, frames(11..=20));
     assert_eq!(back_g, frames(1..=3));
+    assert_eq!(stored(&store, "s-b").await, (frames(1..=5), 5));
     assert!(
         ea.to_string()
             .contains("checkpoint of session s-a was not saved"),
         "{ea}"
     );
     assert_eq!(stored(&store, "s-a").await, (frames(1..=10), 10));
+
+    // A session this server does not hold (a ghost here; one that another
+    // server took over, in life) is left alone; the round's others are saved.
+    let mut ghost = a.clone();
+    ghost.session_id = "s-ghost".into();
+    let pg = writer.submit(&store, ghost, frames(1..=3), false);
+    let (eg, back_g) = pg.result().await.unwrap_err();
+    assert_eq!(back_g, frames(1..=3));
+    assert!(eg.to_string().contains("held by another server"), "{eg}");
 
     // The writer goes on after a failed round.
     let pa = writer.submit(&store, a.clone(), back_a, true);

@@ -185,7 +185,9 @@ pub async fn replay(
     }
 
     let total = rec.len();
-    let mut acked = 0usize; // frames [0, acked) are acknowledged
+    // Frames [0, durable) are committed on the server: after a failure the
+    // stream resumes there (seq = index + 1).
+    let mut durable = 0usize;
     let mut session: Option<String> = None;
     let mut failures = 0u32;
     loop {
@@ -194,7 +196,7 @@ pub async fn replay(
             opt,
             rec,
             &mut client,
-            acked,
+            durable,
             session.clone(),
             &mut out,
             &mut progress,
@@ -205,14 +207,30 @@ pub async fn replay(
                 out.summary = Some(convert::session_info(&summary));
                 return Ok(out);
             }
-            Err((e, new_acked, sid)) => {
+            Err((e, new_durable, sid)) => {
                 if let Some(s) = sid {
                     session = Some(s);
                 }
-                if new_acked > acked {
+                if new_durable > durable {
                     failures = 0;
                 }
-                acked = new_acked.max(acked);
+                durable = new_durable.max(durable);
+                // The server saved the session as completed but the
+                // summary was lost on the way (it stopped right after):
+                // the half-close came after every frame, so it is done.
+                if let (ReplayError::Status(st), Some(sid)) = (&e, &session)
+                    && reason_of(st).as_deref() == Some(Reason::SessionCompleted.as_str())
+                    && out.summary.is_none()
+                    && resuming
+                    && let Ok(s) = client
+                        .get_session(pb::GetSessionRequest {
+                            session_id: sid.clone(),
+                        })
+                        .await
+                {
+                    out.summary = Some(convert::session_info(&s.into_inner()));
+                    return Ok(out);
+                }
                 let retry = match &e {
                     ReplayError::Status(s) => transient(s, resuming || session.is_some()),
                     ReplayError::Connect { .. } => true,
@@ -228,7 +246,7 @@ pub async fn replay(
                 failures += 1;
                 out.reconnects += 1;
                 let backoff = Duration::from_millis((100u64 << failures.min(6)).min(5_000));
-                tracing::warn!(error = %e, acked, total, ?backoff, "stream failed; reconnecting");
+                tracing::warn!(error = %e, durable, total, ?backoff, "stream failed; reconnecting");
                 tokio::time::sleep(backoff).await;
                 if let Ok(c) = connect(&opt.server, &opt.credentials).await {
                     client = c;
@@ -241,7 +259,8 @@ pub async fn replay(
 type StreamFailure = (ReplayError, usize, Option<String>);
 
 /// One stream: from frame `from`, in a new or resumed session. On failure
-/// returns the error, how far acknowledgements got, and the session id.
+/// returns the error, how far the server's durable watermark got (as a
+/// frame index), and the session id.
 async fn stream_once(
     opt: &ReplayOptions,
     rec: &Recording,
@@ -290,7 +309,7 @@ async fn stream_once(
             }
         }
     });
-    let mut acked = from;
+    let mut durable = from;
     let mut sid = session;
     let mut pending = ends.into_iter();
     let result = loop {
@@ -302,25 +321,25 @@ async fn stream_once(
                     sid = Some(b.session_id.clone());
                 }
                 if let Some(end) = pending.next() {
-                    acked = end;
+                    progress(end as u64);
                 }
+                durable = durable.max(b.durable_seq as usize);
                 out.frames_answered += b.frames.len() as u64;
                 out.rejected
                     .extend(b.rejected.into_iter().map(|r| Rejected {
                         seq: r.seq,
                         reason: r.reason,
                     }));
-                progress(acked as u64);
             }
             Some(Ok(pb::JointAnglesResponse {
                 msg: Some(Out::Summary(s)),
             })) => break Ok(s),
             Some(Ok(_)) => {}
-            Some(Err(e)) => break Err((e.into(), acked, sid.clone())),
+            Some(Err(e)) => break Err((e.into(), durable, sid.clone())),
             None => {
                 break Err((
                     tonic::Status::unavailable("the stream ended without a summary").into(),
-                    acked,
+                    durable,
                     sid.clone(),
                 ));
             }
