@@ -156,6 +156,25 @@ fn print_result(args: &LoadArgs, r: &LoadResult, usage: Option<((f64, u64), (f64
         pct(1.0),
         lat.len()
     );
+    let mut lag = r.durable_lag_frames.clone();
+    lag.sort_unstable();
+    let lag_at = |p: f64| percentile(&lag, p);
+    let ms = |frames: f64| {
+        if args.rate > 0.0 {
+            format!(" ({:.0} ms)", frames * 1000.0 / args.rate)
+        } else {
+            String::new()
+        }
+    };
+    println!(
+        "  durable lag (frames) p50 {:.0}{}   p99 {:.0}{}   max {:.0}{}   (answered minus durable_seq, per batch)",
+        lag_at(0.50),
+        ms(lag_at(0.50)),
+        lag_at(0.99),
+        ms(lag_at(0.99)),
+        lag_at(1.0),
+        ms(lag_at(1.0))
+    );
     let mut opens = r.opens_us.clone();
     opens.sort_unstable();
     println!(
@@ -183,9 +202,14 @@ fn print_result(args: &LoadArgs, r: &LoadResult, usage: Option<((f64, u64), (f64
 
 /// The `p` quantile (nearest rank) of sorted microseconds, in ms.
 fn percentile_ms(sorted_us: &[u32], p: f64) -> f64 {
-    match sorted_us.len() {
+    percentile(sorted_us, p) / 1000.0
+}
+
+/// The `p` quantile (nearest rank) of sorted values; NaN for none.
+fn percentile(sorted: &[u32], p: f64) -> f64 {
+    match sorted.len() {
         0 => f64::NAN,
-        n => f64::from(sorted_us[((p * n as f64).ceil() as usize).clamp(1, n) - 1]) / 1000.0,
+        n => f64::from(sorted[((p * n as f64).ceil() as usize).clamp(1, n) - 1]),
     }
 }
 

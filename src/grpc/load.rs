@@ -75,6 +75,9 @@ pub struct LoadResult {
     /// How long each session took to open (µs): from the call to the
     /// server's response headers, which it sends once the session exists.
     pub opens_us: Vec<u32>,
+    /// Per answered batch: how many frames the answer ran ahead of the
+    /// server's durable watermark (its last frame's seq minus durable_seq).
+    pub durable_lag_frames: Vec<u32>,
 }
 
 #[derive(Default)]
@@ -82,6 +85,7 @@ struct Totals {
     opens: Mutex<Vec<u32>>,
     /// Every answered message, added by each stream when it ends.
     samples: Mutex<Vec<Sample>>,
+    durable_lag: Mutex<Vec<u32>>,
     frames: AtomicU64,
     errors: AtomicU64,
     rejected: AtomicU64,
@@ -208,6 +212,7 @@ impl Prepared {
             errors: totals.errors.load(Ordering::Relaxed),
             samples: std::mem::take(&mut *lock(&totals.samples)),
             opens_us: std::mem::take(&mut *lock(&totals.opens)),
+            durable_lag_frames: std::mem::take(&mut *lock(&totals.durable_lag)),
         }
     }
 }
@@ -328,6 +333,7 @@ impl OneStream {
             }
         };
         let mut mine = Vec::new();
+        let mut lags = Vec::new();
         let mut ok = false;
         let mut last_batch: Option<Instant> = None;
         while let Some(msg) = responses.next().await {
@@ -344,6 +350,9 @@ impl OneStream {
                             ),
                             latency_us: saturating_u32(t0.elapsed(), 1_000),
                         });
+                    }
+                    if let Some(last) = b.frames.last() {
+                        lags.push(last.seq.saturating_sub(b.durable_seq).min(u64::from(u32::MAX)) as u32);
                     }
                     totals
                         .frames
@@ -375,6 +384,7 @@ impl OneStream {
             totals.errors.fetch_add(1, Ordering::Relaxed);
         }
         lock(&totals.samples).extend(mine);
+        lock(&totals.durable_lag).extend(lags);
     }
 }
 
