@@ -202,8 +202,8 @@ impl Access {
     }
 
     /// Ends a call: unless its row went in with the data (`written`), the
-    /// audit row is written with the outcome first, and the answer goes out
-    /// only if it was (else `UNAVAILABLE`).
+    /// audit row is written with the outcome first, and an answer goes out
+    /// only if it was (else `UNAVAILABLE`); an error goes out either way.
     pub async fn finish<R>(
         &self,
         mut event: AuditEvent,
@@ -219,6 +219,11 @@ impl Access {
         }
         match self.store.append_audit(&event).await {
             Ok(()) => result,
+            // A refusal carries no data: it goes out as it is.
+            Err(e) if result.is_err() => {
+                tracing::error!(error = %e, rpc = %event.rpc, "the audit row of a failed call was not written");
+                result
+            }
             Err(e) => {
                 tracing::error!(error = %e, rpc = %event.rpc, "audit row not written; the call fails");
                 Err(ServiceError::audit_unavailable().into())

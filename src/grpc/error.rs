@@ -92,6 +92,8 @@ pub enum ServiceError {
         reason: Reason,
         field: String,
         message: String,
+        /// When a retry may succeed (sent as `RetryInfo`).
+        retry_after: Option<Duration>,
     },
     #[error("{message}")]
     Unavailable { reason: Reason, message: String },
@@ -115,6 +117,7 @@ impl ServiceError {
             reason,
             field: field.into(),
             message: message.into(),
+            retry_after: None,
         }
     }
 
@@ -241,6 +244,7 @@ impl From<ServiceError> for Status {
                 reason,
                 field,
                 message,
+                retry_after,
             } => {
                 let text = if field.is_empty() {
                     message.clone()
@@ -250,6 +254,9 @@ impl From<ServiceError> for Status {
                 let mut details = info(reason, &field);
                 if code == Code::InvalidArgument && !field.is_empty() {
                     details.add_bad_request_violation(field, message);
+                }
+                if retry_after.is_some() {
+                    details.set_retry_info(retry_after);
                 }
                 Status::with_error_details(code, text, details)
             }

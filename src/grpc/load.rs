@@ -352,7 +352,11 @@ impl OneStream {
                         });
                     }
                     if let Some(last) = b.frames.last() {
-                        lags.push(last.seq.saturating_sub(b.durable_seq).min(u64::from(u32::MAX)) as u32);
+                        lags.push(
+                            last.seq
+                                .saturating_sub(b.durable_seq)
+                                .min(u64::from(u32::MAX)) as u32,
+                        );
                     }
                     totals
                         .frames

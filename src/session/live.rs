@@ -25,8 +25,10 @@ const MAX_ANALYSIS_FRAMES: usize = 360_000;
 #[derive(Clone, Debug)]
 pub struct Sessions {
     checkpoints: CheckpointWriter,
-    /// Renews the leases of this server's open sessions until dropped.
+    /// Renews the leases of this server's live sessions until dropped.
     _renewer: Arc<Renewer>,
+    /// The sessions streaming here now: only their leases are renewed.
+    live: LiveSet,
     /// One turn per core for the gait figures of ending sessions.
     figures: Arc<Semaphore>,
     limits: Limits,
@@ -64,9 +66,11 @@ impl Sessions {
         // gathers about a twentieth of the open sessions.
         let linger = (limits.checkpoint_every / 20).min(Duration::from_millis(250));
         let cores = std::thread::available_parallelism().map_or(1, usize::from);
-        let renewer = Renewer(tokio::spawn(renew_leases(store.clone())));
+        let live = LiveSet::default();
+        let renewer = Renewer(tokio::spawn(renew_leases(store.clone(), live.clone())));
         Sessions {
             _renewer: Arc::new(renewer),
+            live,
             checkpoints: CheckpointWriter::spawn(store, linger),
             figures: Arc::new(Semaphore::new(cores)),
             limits,
@@ -92,7 +96,9 @@ impl Sessions {
             .mul_f64(0.5 + spread(&record.session_id));
         // Whatever was accepted before (a resumed session) is stored.
         let durable_seq = record.state.gate.seen().last().unwrap_or(0);
+        let registered = Registered::new(&self.live, &record.session_id);
         Live {
+            _registered: registered,
             durable_seq,
             in_flight_upto: durable_seq,
             shared: self.clone(),
@@ -120,20 +126,67 @@ impl Drop for Renewer {
     }
 }
 
-/// Renews this server's leases three times per lease period, so that an
-/// idle stream (no frames, so no checkpoints) keeps its session.
-async fn renew_leases(store: Store) {
+/// The ids of the sessions streaming on this server.
+#[derive(Clone, Debug, Default)]
+struct LiveSet(Arc<std::sync::Mutex<std::collections::HashSet<String>>>);
+
+impl LiveSet {
+    fn ids(&self) -> Vec<String> {
+        self.0
+            .lock()
+            .map(|s| s.iter().cloned().collect())
+            .unwrap_or_default()
+    }
+}
+
+/// A session's place in the [`LiveSet`], given up when dropped: a session
+/// whose stream has ended (even if its final save failed) is no longer
+/// renewed, so its lease expires and another server may resume it.
+struct Registered {
+    set: LiveSet,
+    id: String,
+}
+
+impl Registered {
+    fn new(set: &LiveSet, id: &str) -> Registered {
+        if let Ok(mut s) = set.0.lock() {
+            s.insert(id.to_owned());
+        }
+        Registered {
+            set: set.clone(),
+            id: id.to_owned(),
+        }
+    }
+}
+
+impl Drop for Registered {
+    fn drop(&mut self) {
+        if let Ok(mut s) = self.set.0.lock() {
+            s.remove(&self.id);
+        }
+    }
+}
+
+/// Renews the leases of the live sessions three times per lease period,
+/// so that an idle stream (no frames, so no checkpoints) keeps its session.
+async fn renew_leases(store: Store, live: LiveSet) {
     let period = store.lease().duration / 3;
     loop {
         tokio::time::sleep(period).await;
-        if let Err(e) = store.renew_leases().await {
-            warn!(error = %e, "the leases of open sessions were not renewed");
+        let ids = live.ids();
+        if ids.is_empty() {
+            continue;
+        }
+        if let Err(e) = store.renew_leases(&ids).await {
+            warn!(error = %e, "the leases of live sessions were not renewed");
         }
     }
 }
 
 /// A session that is streaming.
 pub struct Live {
+    /// Keeps the lease renewed while this lives.
+    _registered: Registered,
     shared: Sessions,
     store: Store,
     record: SessionRecord,
@@ -265,9 +318,24 @@ impl Live {
             );
             e
         });
-        self.store
-            .save_session_with_frames(&self.record, &self.pending, audit.as_ref())
-            .await?;
+        // A database that is down for a moment gets a few seconds to come
+        // back before the stream's end is given up on.
+        let mut delay = Duration::from_millis(500);
+        loop {
+            match self
+                .store
+                .save_session_with_frames(&self.record, &self.pending, audit.as_ref())
+                .await
+            {
+                Ok(()) => break,
+                Err(e) if e.is_retryable() && delay <= Duration::from_secs(2) => {
+                    warn!(parent: &self.span, error = %e, ?delay, "the final save failed; trying again");
+                    tokio::time::sleep(delay).await;
+                    delay *= 2;
+                }
+                Err(e) => return Err(e),
+            }
+        }
         // Gait figures: CPU over the whole session, off the async threads,
         // and a few sessions at a time (each may hold an hour of frames
         // while it is analysed; a thousand ending at once must not).

@@ -159,17 +159,27 @@ impl Store {
         Ok(held)
     }
 
-    /// Renews the leases of every session this server holds open (of all
-    /// tenants); how many.
-    pub async fn renew_leases(&self) -> Result<u64> {
-        let done = sqlx::query(
-            "UPDATE sessions SET lease_expires_us = $1 WHERE owner_id = $2 AND status = 'open'",
-        )
-        .bind(now_us() + self.lease_us())
-        .bind(self.owner())
-        .execute(&self.pool)
-        .await?;
-        Ok(done.rows_affected())
+    /// Renews the leases of these sessions (of any tenant) where this
+    /// server holds them open; how many.
+    pub async fn renew_leases(&self, session_ids: &[String]) -> Result<u64> {
+        let until = now_us() + self.lease_us();
+        let mut renewed = 0;
+        for ids in session_ids.chunks(200) {
+            let marks: Vec<String> = (0..ids.len()).map(|i| format!("${}", i + 3)).collect();
+            let sql = format!(
+                "UPDATE sessions SET lease_expires_us = $1 WHERE owner_id = $2 AND status = 'open' \
+                 AND session_id IN ({})",
+                marks.join(", ")
+            );
+            let mut q = sqlx::query(sqlx::AssertSqlSafe(sql))
+                .bind(until)
+                .bind(self.owner());
+            for id in ids {
+                q = q.bind(id);
+            }
+            renewed += q.execute(&self.pool).await?.rows_affected();
+        }
+        Ok(renewed)
     }
 
     /// Marks every session this server held open as interrupted (of all

@@ -23,6 +23,7 @@ use tokio_stream::wrappers::ReceiverStream;
 use tonic::Code;
 use tonic::service::interceptor::InterceptedService;
 use tonic::transport::{Certificate, Channel, ClientTlsConfig, Endpoint, Identity};
+use tonic_types::StatusExt;
 
 /// How a client proves who it is: TLS (the server's CA, and a client
 /// certificate for mTLS) and a bearer token. All empty: plaintext, no
@@ -245,7 +246,13 @@ pub async fn replay(
                 }
                 failures += 1;
                 out.reconnects += 1;
-                let backoff = Duration::from_millis((100u64 << failures.min(6)).min(5_000));
+                let mut backoff = Duration::from_millis((100u64 << failures.min(6)).min(5_000));
+                // A server that says when to retry (a lease that runs out) is believed.
+                if let ReplayError::Status(st) = &e
+                    && let Some(d) = st.get_details_retry_info().and_then(|r| r.retry_delay)
+                {
+                    backoff = backoff.max(d.min(Duration::from_secs(60)));
+                }
                 tracing::warn!(error = %e, durable, total, ?backoff, "stream failed; reconnecting");
                 tokio::time::sleep(backoff).await;
                 if let Ok(c) = connect(&opt.server, &opt.credentials).await {
