@@ -111,3 +111,68 @@ async fn checkpoints_are_saved_together_or_not_at_all(b: Backend) {
 }
 
 both_backends!(checkpoints_are_saved_together_or_not_at_all);
+
+/// Two servers on one database: a session one of them holds cannot be
+/// resumed by the other until its lease runs out, and then the first may
+/// no longer write it.
+async fn a_session_is_held_by_one_server_at_a_time(b: Backend) {
+    use gaitq::session::open::{OpenError, OpenRequest, open};
+    use gaitq::storage::Lease;
+    let Some(app) = spawn_app(b).await else {
+        return;
+    };
+    let cal = calibrate_on(&app, "p-lease", &fixture("synthetic/gait_noisefree.csv")).await;
+    let lease = |owner: &str, ms: u64| Lease {
+        owner: owner.into(),
+        duration: Duration::from_millis(ms),
+    };
+    let a = app.store.with_lease(lease("server-a", 30_000));
+    let b2 = app.store.with_lease(lease("server-b", 30_000));
+    let start = OpenRequest {
+        patient_id: "p-lease",
+        calibration_id: Some(&cal.calibration_id),
+        ..OpenRequest::default()
+    };
+    let (held, _) = open(&a, &start, None).await.unwrap();
+    let resume = OpenRequest {
+        resume_session_id: Some(&held.session_id),
+        ..start
+    };
+    match open(&b2, &resume, None).await {
+        Err(e @ OpenError::Held { .. }) => {
+            let text = e.to_string();
+            assert!(text.contains("is open on a server whose lease on it runs until 20"), "{text}");
+        }
+        other => panic!("{:?}", other.map(|(r, _)| r.status)),
+    }
+    assert_eq!(
+        b2.get_session(&held.session_id).await.unwrap().unwrap().status,
+        SessionStatus::Open
+    );
+
+    // A server that stops renewing: its lease runs out, the session reads
+    // as interrupted, another server resumes it, and the first is refused.
+    let short = app.store.with_lease(lease("server-c", 200));
+    let (mut lapsed, _) = open(&short, &start, None).await.unwrap();
+    tokio::time::sleep(Duration::from_millis(400)).await;
+    let seen = b2.get_session(&lapsed.session_id).await.unwrap().unwrap();
+    assert_eq!(seen.status, SessionStatus::Interrupted);
+    let resume_lapsed = OpenRequest {
+        resume_session_id: Some(&lapsed.session_id),
+        ..start
+    };
+    let (taken, _) = open(&b2, &resume_lapsed, None).await.unwrap();
+    assert_eq!(taken.status, SessionStatus::Open);
+    lapsed.state.accepted = 99;
+    let e = short
+        .save_session_with_frames(&lapsed, &frames(1..=3), None)
+        .await
+        .unwrap_err();
+    assert!(e.to_string().contains("held by another server"), "{e}");
+    let now = b2.get_session(&lapsed.session_id).await.unwrap().unwrap();
+    assert_eq!(now.state.accepted, 0, "the first server wrote nothing");
+    assert!(b2.load_frames(&lapsed.session_id).await.unwrap().is_empty());
+    app.finish().await;
+}
+
+crate::both_backends!(a_session_is_held_by_one_server_at_a_time);
