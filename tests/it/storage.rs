@@ -141,12 +141,19 @@ async fn a_session_is_held_by_one_server_at_a_time(b: Backend) {
     match open(&b2, &resume, None).await {
         Err(e @ OpenError::Held { .. }) => {
             let text = e.to_string();
-            assert!(text.contains("is open on a server whose lease on it runs until 20"), "{text}");
+            assert!(
+                text.contains("is open on a server whose lease on it runs until 20"),
+                "{text}"
+            );
         }
         other => panic!("{:?}", other.map(|(r, _)| r.status)),
     }
     assert_eq!(
-        b2.get_session(&held.session_id).await.unwrap().unwrap().status,
+        b2.get_session(&held.session_id)
+            .await
+            .unwrap()
+            .unwrap()
+            .status,
         SessionStatus::Open
     );
 
