@@ -3,6 +3,7 @@
 //! figures. The transport decides when a session ends; this decides what
 //! is saved.
 
+use super::lease::{LiveSet, Registered, Renewer, renew_leases};
 use super::{FrameOutcome, RawFrame, SessionRecord, SessionStatus};
 use crate::kinematics::gait::SessionFigures;
 use crate::kinematics::{FrameAngles, Solver};
@@ -111,74 +112,6 @@ impl Sessions {
             checkpoint: None,
             last_checkpoint: Instant::now(),
             next_checkpoint,
-        }
-    }
-}
-
-/// The task that renews leases; it stops with the last clone of its
-/// [`Sessions`].
-#[derive(Debug)]
-struct Renewer(tokio::task::JoinHandle<()>);
-
-impl Drop for Renewer {
-    fn drop(&mut self) {
-        self.0.abort();
-    }
-}
-
-/// The ids of the sessions streaming on this server.
-#[derive(Clone, Debug, Default)]
-struct LiveSet(Arc<std::sync::Mutex<std::collections::HashSet<String>>>);
-
-impl LiveSet {
-    fn ids(&self) -> Vec<String> {
-        self.0
-            .lock()
-            .map(|s| s.iter().cloned().collect())
-            .unwrap_or_default()
-    }
-}
-
-/// A session's place in the [`LiveSet`], given up when dropped: a session
-/// whose stream has ended (even if its final save failed) is no longer
-/// renewed, so its lease expires and another server may resume it.
-struct Registered {
-    set: LiveSet,
-    id: String,
-}
-
-impl Registered {
-    fn new(set: &LiveSet, id: &str) -> Registered {
-        if let Ok(mut s) = set.0.lock() {
-            s.insert(id.to_owned());
-        }
-        Registered {
-            set: set.clone(),
-            id: id.to_owned(),
-        }
-    }
-}
-
-impl Drop for Registered {
-    fn drop(&mut self) {
-        if let Ok(mut s) = self.set.0.lock() {
-            s.remove(&self.id);
-        }
-    }
-}
-
-/// Renews the leases of the live sessions three times per lease period,
-/// so that an idle stream (no frames, so no checkpoints) keeps its session.
-async fn renew_leases(store: Store, live: LiveSet) {
-    let period = store.lease().duration / 3;
-    loop {
-        tokio::time::sleep(period).await;
-        let ids = live.ids();
-        if ids.is_empty() {
-            continue;
-        }
-        if let Err(e) = store.renew_leases(&ids).await {
-            warn!(error = %e, "the leases of live sessions were not renewed");
         }
     }
 }

@@ -3,6 +3,7 @@
 //! while it streams: ingest, checkpoints, the final save (`live`). No
 //! protobuf here: the gRPC layer converts at its edge.
 
+mod lease;
 mod live;
 pub mod open;
 mod record;
