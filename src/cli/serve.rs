@@ -50,6 +50,17 @@ pub struct ServeArgs {
     /// Seconds after which a connection is closed once its streams end (spreads gateways over new servers).
     #[arg(long, env = "GAITQ_MAX_CONNECTION_AGE")]
     pub max_connection_age: Option<f64>,
+    /// Also answer grpc-web calls over HTTP/1.1, for browser front ends (unary and server-streaming RPCs).
+    #[arg(long, env = "GAITQ_GRPC_WEB")]
+    pub grpc_web: bool,
+    /// A browser origin allowed to call with grpc-web (repeat it; `*` for any).
+    #[arg(
+        long = "cors-origin",
+        env = "GAITQ_CORS_ORIGINS",
+        value_delimiter = ',',
+        requires = "grpc_web"
+    )]
+    pub cors_origins: Vec<String>,
     #[command(flatten)]
     pub security: SecurityArgs,
 }
@@ -110,8 +121,10 @@ pub struct SecurityArgs {
 pub fn init_logging(format: LogFormat) {
     use tracing_subscriber::EnvFilter;
     let filter = EnvFilter::try_from_default_env().unwrap_or_else(|_| EnvFilter::new("info"));
+    // Colours only on a terminal: a file or a pipe gets plain text.
     let builder = tracing_subscriber::fmt()
         .with_env_filter(filter)
+        .with_ansi(std::io::IsTerminal::is_terminal(&std::io::stderr()))
         .with_writer(std::io::stderr);
     let _ = match format {
         LogFormat::Text => builder.try_init(),
@@ -176,6 +189,7 @@ pub fn serve(args: ServeArgs) -> Result<()> {
             .map(|s| seconds(s, "max-connection-age"))
             .transpose()?,
         tls,
+        grpc_web_origins: args.grpc_web.then(|| args.cors_origins.clone()),
         log_key: sec.log_key.as_deref().map(LogKey::new),
         ..ServerConfig::default()
     };

@@ -33,6 +33,9 @@ pub struct ServerConfig {
     pub auth: AuthConfig,
     /// TLS for the gRPC port; `None`: plaintext.
     pub tls: Option<TlsConfig>,
+    /// Also answer grpc-web (HTTP/1.1) calls from these browser origins
+    /// (`*` for any); `None`: HTTP/2 gRPC only.
+    pub grpc_web_origins: Option<Vec<String>>,
     /// The key of the patient references in logs.
     pub log_key: Option<LogKey>,
 }
@@ -69,6 +72,7 @@ impl Default for ServerConfig {
             max_connection_age: None,
             auth: AuthConfig::default(),
             tls: None,
+            grpc_web_origins: None,
             log_key: None,
         }
     }

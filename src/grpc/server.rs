@@ -21,6 +21,7 @@ use tokio::net::TcpListener;
 use tonic::service::interceptor::InterceptedService;
 use tonic::transport::server::TcpIncoming;
 use tonic::transport::{Certificate, Identity, ServerTlsConfig};
+use tower::util::option_layer;
 use tracing::info;
 
 #[derive(Debug, thiserror::Error)]
@@ -84,6 +85,7 @@ pub async fn serve_with_ops(
         .build_v1()?;
     let authenticator = Authenticator::new(config.auth.clone());
     let max_connection_age = config.max_connection_age;
+    let grpc_web_origins = config.grpc_web_origins.clone();
     let tls = config.tls.clone();
     let service = InterceptedService::new(
         GaitServiceServer::new(GaitServiceImpl::new(Context::new(store, config, lifecycle)))
@@ -128,7 +130,8 @@ pub async fn serve_with_ops(
         let _ = count.wait_for(|n| *n == 0).await;
         info!("every stream closed and saved");
     };
-    let mut builder = tonic::transport::Server::builder();
+    let web = config_web(&grpc_web_origins);
+    let mut builder = tonic::transport::Server::builder().accept_http1(web.is_some());
     if let Some(tls) = &tls {
         let mut t = ServerTlsConfig::new()
             .identity(Identity::from_pem(&tls.cert_pem, &tls.key_pem))
@@ -146,6 +149,8 @@ pub async fn serve_with_ops(
         builder = builder.max_connection_age(age);
     }
     let served = builder
+        .layer(option_layer(web.as_ref().map(|w| w.cors.clone())))
+        .layer(option_layer(web.map(|_| tonic_web::GrpcWebLayer::new())))
         .max_concurrent_streams(Some(4096))
         .initial_connection_window_size(Some(CONNECTION_WINDOW_BYTES))
         .initial_stream_window_size(Some(STREAM_WINDOW_BYTES))
@@ -166,4 +171,37 @@ pub async fn serve_with_ops(
     served?;
     info!("gaitq stopped");
     Ok(())
+}
+
+/// grpc-web for browsers: the CORS answer of the allowed origins.
+struct GrpcWeb {
+    cors: tower_http::cors::CorsLayer,
+}
+
+fn config_web(origins: &Option<Vec<String>>) -> Option<GrpcWeb> {
+    use tower_http::cors::{AllowOrigin, CorsLayer};
+    let origins = origins.as_ref()?;
+    let allow = if origins.iter().any(|o| o == "*") {
+        AllowOrigin::any()
+    } else {
+        AllowOrigin::list(origins.iter().filter_map(|o| o.parse().ok()))
+    };
+    let header = |h: &'static str| http::HeaderName::from_static(h);
+    let cors = CorsLayer::new()
+        .allow_origin(allow)
+        .allow_methods([http::Method::POST, http::Method::OPTIONS])
+        .allow_headers([
+            header("content-type"),
+            header("x-grpc-web"),
+            header("x-user-agent"),
+            header("grpc-timeout"),
+            header("authorization"),
+        ])
+        .expose_headers([
+            header("grpc-status"),
+            header("grpc-message"),
+            header("grpc-status-details-bin"),
+        ])
+        .max_age(std::time::Duration::from_secs(600));
+    Some(GrpcWeb { cors })
 }

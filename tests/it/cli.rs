@@ -247,6 +247,12 @@ fn serve_keeps_its_data_in_gaitq_db_and_stops_cleanly_on_sigterm() {
     let status = child.0.wait().unwrap();
     assert!(status.success(), "exit {status:?}: {rest:?}");
     assert!(rest.iter().any(|l| l.contains("gaitq stopped")), "{rest:?}");
+    // A pipe gets no terminal colour codes.
+    let serving = serving.unwrap();
+    assert!(
+        !serving.contains('\u{1b}') && rest.iter().all(|l| !l.contains('\u{1b}')),
+        "{serving:?}"
+    );
 }
 
 /// A child process that a failed assertion does not leave running.

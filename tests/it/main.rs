@@ -14,3 +14,4 @@ mod service;
 mod storage;
 mod support;
 mod tools;
+mod web;
