@@ -6,6 +6,7 @@ mod angles;
 mod args;
 mod audit;
 mod compare;
+mod config;
 mod demo;
 mod dev_credentials;
 mod load;
@@ -61,7 +62,22 @@ enum Command {
 
 /// Parses the arguments and runs the command.
 pub fn main() -> ExitCode {
-    let cli = Cli::parse();
+    let args: Vec<std::ffi::OsString> = std::env::args_os().collect();
+    let cli = match config::config_path(&args) {
+        None => Cli::parse(),
+        Some(path) => {
+            use clap::{CommandFactory, FromArgMatches};
+            let parsed = config::with_file_defaults(Cli::command(), &path)
+                .and_then(|cmd| Ok(Cli::from_arg_matches(&cmd.get_matches_from(&args))?));
+            match parsed {
+                Ok(cli) => cli,
+                Err(e) => {
+                    eprintln!("gaitq: error: {e:#}");
+                    return ExitCode::FAILURE;
+                }
+            }
+        }
+    };
     let result = match cli.command {
         Command::Angles(args) => angles::angles(args),
         Command::Simulate(args) => simulate::simulate(args),

@@ -18,6 +18,13 @@ pub enum LogFormat {
 
 #[derive(Debug, Args)]
 pub struct ServeArgs {
+    /// A TOML file with any of these options (names with underscores); the
+    /// command line and the GAITQ_* variables win over it.
+    #[arg(long, env = "GAITQ_CONFIG", value_name = "TOML")]
+    pub config: Option<PathBuf>,
+    /// Print the options as resolved (secrets hidden) and exit.
+    #[arg(long)]
+    pub print_config: bool,
     /// Address to listen on.
     #[arg(long, env = "GAITQ_LISTEN", default_value = "127.0.0.1:50051")]
     pub listen: SocketAddr,
@@ -148,6 +155,10 @@ pub async fn open_store(url: &DatabaseUrl) -> Result<Store> {
 }
 
 pub fn serve(args: ServeArgs) -> Result<()> {
+    if args.print_config {
+        print!("{}", resolved(&args));
+        return Ok(());
+    }
     init_logging(args.log_format);
     let seconds = |s: f64, name: &str| -> Result<Duration> {
         Duration::try_from_secs_f64(s)
@@ -283,4 +294,76 @@ fn host_name() -> String {
         .filter(|h| !h.is_empty())
         .or_else(|| std::env::var("HOSTNAME").ok())
         .unwrap_or_else(|| "gaitq".to_owned())
+}
+
+/// The options as resolved, as TOML a config file could hold; secrets are
+/// replaced by `***`.
+fn resolved(a: &ServeArgs) -> String {
+    let s = &a.security;
+    let opt = |v: &Option<PathBuf>| {
+        v.as_ref().map_or("# unset".to_owned(), |p| {
+            format!("{:?}", p.display().to_string())
+        })
+    };
+    let mut out = String::new();
+    let mut line = |k: &str, v: String| match v.strip_prefix("# ") {
+        Some(why) => out.push_str(&format!("# {k}: {why}\n")),
+        None => out.push_str(&format!("{k} = {v}\n")),
+    };
+    line("listen", format!("{:?}", a.listen.to_string()));
+    line("database", format!("{:?}", a.database.database.to_string()));
+    line(
+        "log_format",
+        format!("{:?}", format!("{:?}", a.log_format).to_lowercase()),
+    );
+    line("max_batch_frames", a.max_batch_frames.to_string());
+    line("drain_seconds", a.drain_seconds.to_string());
+    line("checkpoint_seconds", a.checkpoint_seconds.to_string());
+    line("checkpoint_frames", a.checkpoint_frames.to_string());
+    line("max_unsaved_frames", a.max_unsaved_frames.to_string());
+    line(
+        "server_id",
+        a.server_id
+            .as_ref()
+            .map_or("# host name and port".to_owned(), |v| format!("{v:?}")),
+    );
+    line("lease_seconds", a.lease_seconds.to_string());
+    line(
+        "max_connection_age",
+        a.max_connection_age
+            .map_or("# unset".to_owned(), |v| v.to_string()),
+    );
+    line("grpc_web", a.grpc_web.to_string());
+    line("cors_origins", format!("{:?}", a.cors_origins));
+    line("tls_cert", opt(&s.tls_cert));
+    line("tls_key", opt(&s.tls_key));
+    line("client_ca", opt(&s.client_ca));
+    line("require_client_cert", s.require_client_cert.to_string());
+    line(
+        "ops_listen",
+        s.ops_listen
+            .map_or("# unset".to_owned(), |v| format!("{:?}", v.to_string())),
+    );
+    line("jwks_file", opt(&s.jwks_file));
+    line(
+        "jwks_url",
+        s.jwks_url
+            .as_ref()
+            .map_or("# unset".to_owned(), |v| format!("{v:?}")),
+    );
+    line(
+        "jwt_issuer",
+        s.jwt_issuer
+            .as_ref()
+            .map_or("# unset".to_owned(), |v| format!("{v:?}")),
+    );
+    line("jwt_audience", format!("{:?}", s.jwt_audience));
+    line(
+        "log_key",
+        s.log_key
+            .as_ref()
+            .map_or("# unset".to_owned(), |_| "\"***\"".to_owned()),
+    );
+    line("insecure", s.insecure.to_string());
+    out
 }

@@ -369,3 +369,56 @@ fn angles_exports_mot_and_a_json_summary_of_the_real_trial() {
     assert!(v["gait"]["left"]["strides"].as_u64().unwrap() >= 8);
     assert!(v["repetitions"].is_null());
 }
+
+#[test]
+fn serve_options_come_from_the_command_line_then_the_environment_then_the_file() {
+    let file = tmp("gaitq.toml");
+    std::fs::write(
+        &file,
+        "listen = \"127.0.0.1:50999\"\nmax_batch_frames = 300\ndrain_seconds = 9\n\
+         checkpoint_seconds = 2.5\nlog_key = \"s3cret-key\"\ncors_origins = [\"https://a.example\"]\ngrpc_web = true\n",
+    )
+    .unwrap();
+    let o = Command::new(env!("CARGO_BIN_EXE_gaitq"))
+        .args(["serve", "--config"])
+        .arg(&file)
+        .args(["--drain-seconds", "1", "--print-config"])
+        .env("GAITQ_MAX_BATCH_FRAMES", "400")
+        .env_remove("GAITQ_LISTEN")
+        .env_remove("GAITQ_DRAIN_SECONDS")
+        .env_remove("GAITQ_CHECKPOINT_SECONDS")
+        .output()
+        .unwrap();
+    let out = String::from_utf8_lossy(&o.stdout);
+    assert!(
+        o.status.success(),
+        "{out}{}",
+        String::from_utf8_lossy(&o.stderr)
+    );
+    for want in [
+        "listen = \"127.0.0.1:50999\"", // the file
+        "max_batch_frames = 400",       // the environment over the file
+        "drain_seconds = 1",            // the command line over the file
+        "checkpoint_seconds = 2.5",     // the file
+        "checkpoint_frames = 8192",     // the built-in default
+        "cors_origins = [\"https://a.example\"]",
+        "grpc_web = true",
+        "log_key = \"***\"",
+    ] {
+        assert!(out.lines().any(|l| l == want), "`{want}` not in:\n{out}");
+    }
+    assert!(!out.contains("s3cret"), "a secret printed:\n{out}");
+    // What the file may say is what serve takes.
+    std::fs::write(&file, "max_batch_frame = 3\n").unwrap();
+    let o = Command::new(env!("CARGO_BIN_EXE_gaitq"))
+        .args(["serve", "--print-config", "--config"])
+        .arg(&file)
+        .output()
+        .unwrap();
+    assert!(!o.status.success());
+    assert!(
+        String::from_utf8_lossy(&o.stderr).contains("`max_batch_frame` is not an option of serve"),
+        "{}",
+        String::from_utf8_lossy(&o.stderr)
+    );
+}
