@@ -4,7 +4,7 @@ use super::args::DatabaseArgs;
 use anyhow::{Context, Result, bail};
 use clap::{Args, ValueEnum};
 use gaitq::grpc::auth::{JwksSource, JwtConfig, JwtVerifier, exposure};
-use gaitq::grpc::{LogKey, ServerConfig, TlsConfig, serve_with_ops};
+use gaitq::grpc::{Listeners, LogKey, ServerConfig, TlsConfig, serve_with};
 use gaitq::storage::{DatabaseUrl, Lease, Store};
 use std::net::SocketAddr;
 use std::path::PathBuf;
@@ -57,6 +57,9 @@ pub struct ServeArgs {
     /// Seconds after which a connection is closed once its streams end (spreads gateways over new servers).
     #[arg(long, env = "GAITQ_MAX_CONNECTION_AGE")]
     pub max_connection_age: Option<f64>,
+    /// Serve Prometheus text at http://ADDR/metrics (plaintext; no patient or session ids in it).
+    #[arg(long, env = "GAITQ_METRICS_LISTEN", value_name = "ADDR")]
+    pub metrics_listen: Option<SocketAddr>,
     /// Also answer grpc-web calls over HTTP/1.1, for browser front ends (unary and server-streaming RPCs).
     #[arg(long, env = "GAITQ_GRPC_WEB")]
     pub grpc_web: bool,
@@ -246,7 +249,20 @@ pub fn serve(args: ServeArgs) -> Result<()> {
             "starting"
         );
         let shutdown = shutdown_signal()?;
-        serve_with_ops(listener, ops, store.clone(), config, shutdown).await?;
+        let metrics = match args.metrics_listen {
+            Some(addr) => Some(
+                tokio::net::TcpListener::bind(addr)
+                    .await
+                    .with_context(|| format!("listening on {addr} (metrics)"))?,
+            ),
+            None => None,
+        };
+        let listeners = Listeners {
+            main: listener,
+            ops,
+            metrics,
+        };
+        serve_with(listeners, store.clone(), config, shutdown).await?;
         store.close().await;
         Ok(())
     })
@@ -332,6 +348,11 @@ fn resolved(a: &ServeArgs) -> String {
         "max_connection_age",
         a.max_connection_age
             .map_or("# unset".to_owned(), |v| v.to_string()),
+    );
+    line(
+        "metrics_listen",
+        a.metrics_listen
+            .map_or("# unset".to_owned(), |v| format!("{:?}", v.to_string())),
     );
     line("grpc_web", a.grpc_web.to_string());
     line("cors_origins", format!("{:?}", a.cors_origins));

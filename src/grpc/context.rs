@@ -7,6 +7,8 @@ use super::lifecycle::Lifecycle;
 use crate::session::{Limits, Sessions};
 use crate::storage::{Action, AuditEvent, Store};
 use crate::sys::clock::now_us;
+use crate::sys::metrics::{Method as MethodLabel, MethodCode, Metrics, RefusalReason};
+use std::sync::Arc;
 use std::time::Duration;
 use tonic::{Request, Status};
 
@@ -38,6 +40,8 @@ pub struct ServerConfig {
     pub grpc_web_origins: Option<Vec<String>>,
     /// The key of the patient references in logs.
     pub log_key: Option<LogKey>,
+    /// This server's metrics (a registry of its own).
+    pub metrics: Arc<Metrics>,
 }
 
 /// The server's certificate and key, and the CA of the client
@@ -74,6 +78,7 @@ impl Default for ServerConfig {
             tls: None,
             grpc_web_origins: None,
             log_key: None,
+            metrics: Arc::new(Metrics::new()),
         }
     }
 }
@@ -93,6 +98,7 @@ impl Context {
         Context {
             sessions: Sessions::start(
                 store.clone(),
+                config.metrics.clone(),
                 Limits {
                     checkpoint_every: config.checkpoint_interval,
                     checkpoint_frames: config.checkpoint_frames.max(1),
@@ -162,7 +168,45 @@ impl Context {
         })
     }
 
+    /// Runs a handler and counts its outcome by method and code (and, for
+    /// a unary RPC, its time). A stream counts how its opening went.
+    pub async fn observe<R>(
+        &self,
+        method: &'static str,
+        unary: bool,
+        call: impl Future<Output = Result<R, Status>>,
+    ) -> Result<R, Status> {
+        let started = std::time::Instant::now();
+        let result = call.await;
+        let m = &self.config.metrics;
+        let code = match &result {
+            Ok(_) => tonic::Code::Ok,
+            Err(s) => s.code(),
+        };
+        m.handled
+            .get_or_create(&MethodCode {
+                method,
+                code: code_name(code),
+            })
+            .inc();
+        if unary {
+            m.handling_seconds
+                .get_or_create(&MethodLabel { method })
+                .observe(started.elapsed().as_secs_f64());
+        }
+        result
+    }
+
     async fn refuse(&self, mut event: AuditEvent, e: ServiceError) -> Status {
+        let reason = match &e {
+            ServiceError::Unauthenticated(r) => r.as_str(),
+            _ => "MISSING_SCOPE",
+        };
+        self.config
+            .metrics
+            .auth_refusals
+            .get_or_create(&RefusalReason { reason })
+            .inc();
         let status: Status = e.into();
         stamp(&mut event);
         event.outcome = status.code() as i32;
@@ -233,6 +277,30 @@ impl Access {
                 Err(ServiceError::audit_unavailable().into())
             }
         }
+    }
+}
+
+/// A status code as gRPC names it.
+fn code_name(code: tonic::Code) -> &'static str {
+    use tonic::Code::*;
+    match code {
+        Ok => "OK",
+        Cancelled => "CANCELLED",
+        Unknown => "UNKNOWN",
+        InvalidArgument => "INVALID_ARGUMENT",
+        DeadlineExceeded => "DEADLINE_EXCEEDED",
+        NotFound => "NOT_FOUND",
+        AlreadyExists => "ALREADY_EXISTS",
+        PermissionDenied => "PERMISSION_DENIED",
+        ResourceExhausted => "RESOURCE_EXHAUSTED",
+        FailedPrecondition => "FAILED_PRECONDITION",
+        Aborted => "ABORTED",
+        OutOfRange => "OUT_OF_RANGE",
+        Unimplemented => "UNIMPLEMENTED",
+        Internal => "INTERNAL",
+        Unavailable => "UNAVAILABLE",
+        DataLoss => "DATA_LOSS",
+        Unauthenticated => "UNAUTHENTICATED",
     }
 }
 

@@ -21,7 +21,9 @@ use super::pb;
 use crate::session::open::{OpenRequest, open};
 use crate::session::{Ingested, Live, RawFrame, SessionRecord, SessionStatus};
 use crate::storage::{Action, AuditEvent, StorageError};
+use crate::sys::metrics::Metrics;
 use std::pin::Pin;
+use std::sync::Arc;
 use tonic::{Request, Response, Status, Streaming};
 use tracing::{info, warn};
 
@@ -96,6 +98,7 @@ async fn open_session(
         inbound,
         stopped: Box::pin(svc.lifecycle.stopped()),
         batches: Batches::new(svc.config.max_batch_frames),
+        metrics: svc.config.metrics.clone(),
     };
     Ok(state)
 }
@@ -153,6 +156,7 @@ struct State {
     /// Resolves when the server stops; made once for the whole stream.
     stopped: Pin<Box<dyn Future<Output = ()> + Send>>,
     batches: Batches,
+    metrics: Arc<Metrics>,
 }
 
 /// The angles of one batch, as the answer to it.
@@ -225,11 +229,22 @@ fn responses(
                     Err(e) => e,
                     Ok(batch) => {
                         let first = st.batches.message_no() == 2;
+                        let started = std::time::Instant::now();
                         let open = st.slot.0.as_mut().expect("checked at the top");
                         let mut out = answer(&mut open.live, &batch, first);
+                        let m = &st.metrics;
+                        m.frames_accepted.inc_by(out.frames.len() as u64);
+                        m.frames_rejected.inc_by(out.rejected.len() as u64);
+                        m.frames_duplicate.inc_by(out.duplicates);
                         match open.live.maybe_checkpoint().await {
                             Ok(()) => {
                                 out.durable_seq = open.live.durable_seq();
+                                if let Some(last) = out.frames.last() {
+                                    m.durable_lag_frames
+                                        .observe(last.seq.saturating_sub(out.durable_seq) as f64);
+                                }
+                                m.angle_batch_seconds
+                                    .observe(started.elapsed().as_secs_f64());
                                 let angles = pb::joint_angles_response::Msg::Angles(out);
                                 return Some((
                                     Ok(pb::JointAnglesResponse { msg: Some(angles) }),

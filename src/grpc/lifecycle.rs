@@ -3,6 +3,7 @@
 //! sequence waits on.
 
 use super::error::ServiceError;
+use prometheus_client::metrics::gauge::Gauge;
 use std::sync::Arc;
 use tokio::sync::watch;
 
@@ -11,6 +12,8 @@ pub const SHUTDOWN_MESSAGE: &str = "the server is shutting down";
 
 #[derive(Clone, Debug)]
 pub struct Lifecycle {
+    /// The metrics' count of open streams.
+    gauge: Gauge,
     draining: watch::Receiver<bool>,
     stop: watch::Receiver<bool>,
     open: Arc<watch::Sender<usize>>,
@@ -27,21 +30,23 @@ pub struct LifecycleControl {
 
 /// Counts one open stream until dropped.
 #[derive(Debug)]
-pub struct StreamGuard(Arc<watch::Sender<usize>>);
+pub struct StreamGuard(Arc<watch::Sender<usize>>, Gauge);
 
 impl Drop for StreamGuard {
     fn drop(&mut self) {
         self.0.send_modify(|n| *n -= 1);
+        self.1.dec();
     }
 }
 
 impl Lifecycle {
-    pub fn new() -> (Lifecycle, LifecycleControl) {
+    pub fn new(gauge: Gauge) -> (Lifecycle, LifecycleControl) {
         let (draining_tx, draining) = watch::channel(false);
         let (stop_tx, stop) = watch::channel(false);
         let open = Arc::new(watch::channel(0usize).0);
         (
             Lifecycle {
+                gauge,
                 draining,
                 stop,
                 open: open.clone(),
@@ -62,7 +67,8 @@ impl Lifecycle {
             ));
         }
         self.open.send_modify(|n| *n += 1);
-        Ok(StreamGuard(self.open.clone()))
+        self.gauge.inc();
+        Ok(StreamGuard(self.open.clone(), self.gauge.clone()))
     }
 
     /// Resolves when the server tells its streams to stop. Made once per

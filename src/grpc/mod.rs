@@ -36,7 +36,7 @@ mod service;
 
 pub use context::{LogKey, ServerConfig, TlsConfig};
 pub use error::{ERROR_DOMAIN, Reason, ServiceError, reason_of};
-pub use server::{ServeError, install_crypto_provider, serve, serve_with_ops};
+pub use server::{Listeners, ServeError, install_crypto_provider, serve, serve_with};
 
 /// The largest message either side decodes (a long stored session's
 /// angles, a calibration window).

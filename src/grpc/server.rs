@@ -40,7 +40,21 @@ pub async fn serve(
     config: ServerConfig,
     shutdown: impl Future<Output = ()> + Send + 'static,
 ) -> Result<(), ServeError> {
-    serve_with_ops(listener, None, store, config, shutdown).await
+    let listeners = Listeners {
+        main: listener,
+        ops: None,
+        metrics: None,
+    };
+    serve_with(listeners, store, config, shutdown).await
+}
+
+/// Where a server listens: gRPC; health alone in plaintext (ops); the
+/// metrics' HTTP page.
+#[derive(Debug)]
+pub struct Listeners {
+    pub main: TcpListener,
+    pub ops: Option<TcpListener>,
+    pub metrics: Option<TcpListener>,
 }
 
 /// Installs ring as the process's rustls crypto provider (the only one
@@ -51,10 +65,10 @@ pub fn install_crypto_provider() {
     let _ = provider.install_default();
 }
 
-/// [`serve`], and health alone in plaintext on `ops`.
-pub async fn serve_with_ops(
-    listener: TcpListener,
-    ops: Option<TcpListener>,
+/// [`serve`] on all of `listeners`: health alone in plaintext on `ops`,
+/// Prometheus text at `/metrics` on `metrics`.
+pub async fn serve_with(
+    listeners: Listeners,
     store: Store,
     config: ServerConfig,
     shutdown: impl Future<Output = ()> + Send + 'static,
@@ -72,7 +86,8 @@ pub async fn serve_with_ops(
             tracing::error!(error = %e, "could not mark this server's earlier sessions interrupted")
         }
     }
-    let (lifecycle, control) = Lifecycle::new();
+    let metrics = config.metrics.clone();
+    let (lifecycle, control) = Lifecycle::new(metrics.open_streams.clone());
     let drain = config.drain;
 
     let (health, health_service) = tonic_health::server::health_reporter();
@@ -92,6 +107,18 @@ pub async fn serve_with_ops(
             .max_decoding_message_size(MAX_MESSAGE_BYTES),
         authenticator,
     );
+    let Listeners {
+        main: listener,
+        ops,
+        metrics: metrics_listener,
+    } = listeners;
+    let (metrics_stop, metrics_stopped) = tokio::sync::oneshot::channel::<()>();
+    let metrics_task = metrics_listener.map(|l| {
+        info!(address = ?l.local_addr().ok(), "metrics at /metrics");
+        tokio::spawn(serve_metrics(l, metrics.clone(), async {
+            let _ = metrics_stopped.await;
+        }))
+    });
     let (ops_stop, ops_stopped) = tokio::sync::oneshot::channel::<()>();
     let ops_task = ops.map(|ops| {
         info!(address = ?ops.local_addr().ok(), "health in plaintext on the ops listener");
@@ -163,6 +190,10 @@ pub async fn serve_with_ops(
         )
         .await;
     let _ = ops_stop.send(());
+    let _ = metrics_stop.send(());
+    if let Some(task) = metrics_task {
+        let _ = task.await;
+    }
     if let Some(task) = ops_task
         && let Ok(Err(e)) = task.await
     {
@@ -204,4 +235,31 @@ fn config_web(origins: &Option<Vec<String>>) -> Option<GrpcWeb> {
         ])
         .max_age(std::time::Duration::from_secs(600));
     Some(GrpcWeb { cors })
+}
+
+/// The metrics' page: `GET /metrics`, OpenMetrics text.
+async fn serve_metrics(
+    listener: TcpListener,
+    metrics: std::sync::Arc<crate::sys::metrics::Metrics>,
+    stop: impl Future<Output = ()> + Send + 'static,
+) {
+    let page = axum::routing::get(move || {
+        let metrics = metrics.clone();
+        async move {
+            (
+                [(
+                    http::header::CONTENT_TYPE,
+                    "application/openmetrics-text; version=1.0.0; charset=utf-8",
+                )],
+                metrics.render(),
+            )
+        }
+    });
+    let router = axum::Router::new().route("/metrics", page);
+    if let Err(e) = axum::serve(listener, router)
+        .with_graceful_shutdown(stop)
+        .await
+    {
+        tracing::error!(error = %e, "the metrics listener failed");
+    }
 }

@@ -22,7 +22,9 @@ impl GaitService for GaitServiceImpl {
         &self,
         request: Request<Streaming<pb::CalibrateRequest>>,
     ) -> Result<Response<pb::CalibrateResponse>, Status> {
-        calibrate::calibrate(&self.0, request).await
+        self.0
+            .observe("Calibrate", false, calibrate::calibrate(&self.0, request))
+            .await
     }
 
     type AlignStreamStream = align::AlignResponses;
@@ -31,7 +33,9 @@ impl GaitService for GaitServiceImpl {
         &self,
         request: Request<Streaming<pb::AlignRequest>>,
     ) -> Result<Response<Self::AlignStreamStream>, Status> {
-        align::align_stream(&self.0, request).await
+        self.0
+            .observe("AlignStream", false, align::align_stream(&self.0, request))
+            .await
     }
 
     type ComputeJointAnglesStream = joint_angles::JointAnglesResponses;
@@ -40,35 +44,61 @@ impl GaitService for GaitServiceImpl {
         &self,
         request: Request<Streaming<pb::JointAnglesRequest>>,
     ) -> Result<Response<Self::ComputeJointAnglesStream>, Status> {
-        joint_angles::compute_joint_angles(&self.0, request).await
+        self.0
+            .observe(
+                "ComputeJointAngles",
+                false,
+                joint_angles::compute_joint_angles(&self.0, request),
+            )
+            .await
     }
 
     async fn register_patient(
         &self,
         request: Request<pb::RegisterPatientRequest>,
     ) -> Result<Response<pb::Patient>, Status> {
-        queries::register_patient(&self.0, request).await
+        self.0
+            .observe(
+                "RegisterPatient",
+                true,
+                queries::register_patient(&self.0, request),
+            )
+            .await
     }
 
     async fn get_calibration(
         &self,
         request: Request<pb::GetCalibrationRequest>,
     ) -> Result<Response<pb::Calibration>, Status> {
-        queries::get_calibration(&self.0, request).await
+        self.0
+            .observe(
+                "GetCalibration",
+                true,
+                queries::get_calibration(&self.0, request),
+            )
+            .await
     }
 
     async fn list_calibrations(
         &self,
         request: Request<pb::ListCalibrationsRequest>,
     ) -> Result<Response<pb::ListCalibrationsResponse>, Status> {
-        queries::list_calibrations(&self.0, request).await
+        self.0
+            .observe(
+                "ListCalibrations",
+                true,
+                queries::list_calibrations(&self.0, request),
+            )
+            .await
     }
 
     async fn get_session(
         &self,
         request: Request<pb::GetSessionRequest>,
     ) -> Result<Response<pb::SessionSummary>, Status> {
-        queries::get_session(&self.0, request).await
+        self.0
+            .observe("GetSession", true, queries::get_session(&self.0, request))
+            .await
     }
 
     type GetSessionAnglesStream = queries::SessionAngles;
@@ -77,20 +107,38 @@ impl GaitService for GaitServiceImpl {
         &self,
         request: Request<pb::GetSessionAnglesRequest>,
     ) -> Result<Response<Self::GetSessionAnglesStream>, Status> {
-        queries::get_session_angles(&self.0, request).await
+        self.0
+            .observe(
+                "GetSessionAngles",
+                true,
+                queries::get_session_angles(&self.0, request),
+            )
+            .await
     }
 
     async fn list_sessions(
         &self,
         request: Request<pb::ListSessionsRequest>,
     ) -> Result<Response<pb::ListSessionsResponse>, Status> {
-        queries::list_sessions(&self.0, request).await
+        self.0
+            .observe(
+                "ListSessions",
+                true,
+                queries::list_sessions(&self.0, request),
+            )
+            .await
     }
 
     async fn list_audit_events(
         &self,
         request: Request<pb::ListAuditEventsRequest>,
     ) -> Result<Response<pb::ListAuditEventsResponse>, Status> {
-        queries::list_audit_events(&self.0, request).await
+        self.0
+            .observe(
+                "ListAuditEvents",
+                true,
+                queries::list_audit_events(&self.0, request),
+            )
+            .await
     }
 }

@@ -12,6 +12,7 @@ use crate::storage::{
     StoredFrame,
 };
 use crate::sys::clock::now_us;
+use crate::sys::metrics::Metrics;
 use std::sync::Arc;
 use std::time::{Duration, Instant};
 use tokio::sync::Semaphore;
@@ -62,7 +63,7 @@ impl Default for Limits {
 impl Sessions {
     /// Must run inside a Tokio runtime: it starts the checkpoint writer on
     /// `store`'s database.
-    pub fn start(store: Store, limits: Limits) -> Sessions {
+    pub fn start(store: Store, metrics: Arc<Metrics>, limits: Limits) -> Sessions {
         // Sessions spread their checkpoints over the interval, so a round
         // gathers about a twentieth of the open sessions.
         let linger = (limits.checkpoint_every / 20).min(Duration::from_millis(250));
@@ -72,7 +73,7 @@ impl Sessions {
         Sessions {
             _renewer: Arc::new(renewer),
             live,
-            checkpoints: CheckpointWriter::spawn(store, linger),
+            checkpoints: CheckpointWriter::spawn(store, linger, metrics),
             figures: Arc::new(Semaphore::new(cores)),
             limits,
         }

@@ -11,6 +11,7 @@
 
 use super::{Backend, StorageError, Store, StoredFrame};
 use crate::session::SessionRecord;
+use crate::sys::metrics::Metrics;
 use std::sync::Arc;
 use std::time::Duration;
 use tokio::sync::{Semaphore, mpsc, oneshot};
@@ -73,9 +74,9 @@ fn writer_gone() -> StorageError {
 impl CheckpointWriter {
     /// Starts the writer task on the current runtime. It gathers the
     /// checkpoints that arrive within `linger` of the first one.
-    pub fn spawn(store: Store, linger: Duration) -> CheckpointWriter {
+    pub fn spawn(store: Store, linger: Duration, metrics: Arc<Metrics>) -> CheckpointWriter {
         let (jobs, rx) = mpsc::unbounded_channel();
-        tokio::spawn(write_rounds(store, rx, linger));
+        tokio::spawn(write_rounds(store, rx, linger, metrics));
         CheckpointWriter { jobs }
     }
 
@@ -103,7 +104,12 @@ impl CheckpointWriter {
     }
 }
 
-async fn write_rounds(store: Store, mut rx: mpsc::UnboundedReceiver<Job>, linger: Duration) {
+async fn write_rounds(
+    store: Store,
+    mut rx: mpsc::UnboundedReceiver<Job>,
+    linger: Duration,
+    metrics: Arc<Metrics>,
+) {
     // SQLite has one writer at a time anyway; PostgreSQL writes rounds side
     // by side, so that a remote database's round trips do not add up.
     let parallel = match store.backend() {
@@ -136,9 +142,9 @@ async fn write_rounds(store: Store, mut rx: mpsc::UnboundedReceiver<Job>, linger
         {
             round.push(job);
         }
-        let store = store.clone();
+        let (store, metrics) = (store.clone(), metrics.clone());
         tokio::spawn(async move {
-            write_round(&store, round).await;
+            write_round(&store, round, &metrics).await;
             drop(slot);
         });
     }
@@ -147,13 +153,21 @@ async fn write_rounds(store: Store, mut rx: mpsc::UnboundedReceiver<Job>, linger
 }
 
 /// Saves one round and tells each checkpoint how it went.
-async fn write_round(store: &Store, round: Vec<Job>) {
+async fn write_round(store: &Store, round: Vec<Job>, metrics: &Metrics) {
+    let started = std::time::Instant::now();
+    metrics.checkpoint_round_size.observe(round.len() as f64);
     let items: Vec<(&str, &SessionRecord, &[StoredFrame])> = round
         .iter()
         .map(|j| (j.tenant.as_str(), &j.record, j.frames.as_slice()))
         .collect();
     let saved = store.save_sessions_with_frames(&items).await;
     drop(items);
+    metrics
+        .checkpoint_round_seconds
+        .observe(started.elapsed().as_secs_f64());
+    if saved.is_err() {
+        metrics.storage_error("checkpoint");
+    }
     match saved {
         Ok(held) => {
             for (job, held) in round.into_iter().zip(held) {

@@ -2,6 +2,7 @@
 //! runtime and thread priorities.
 
 pub mod clock;
+pub mod metrics;
 pub mod priority;
 mod runtime;
 

@@ -8,6 +8,7 @@ mod faults;
 mod formats;
 mod gait;
 mod invariance;
+mod metrics;
 mod phi;
 mod security;
 mod service;

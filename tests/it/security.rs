@@ -756,15 +756,14 @@ async fn the_ops_port_answers_health_in_plaintext_with_the_main_ports_status() {
     let mut config = pki.config(true).await;
     config.drain = std::time::Duration::from_secs(5);
     let (stop, stopped) = tokio::sync::oneshot::channel::<()>();
-    let server = tokio::spawn(gaitq::grpc::serve_with_ops(
-        listener,
-        Some(ops),
-        store,
-        config,
-        async {
-            let _ = stopped.await;
-        },
-    ));
+    let listeners = gaitq::grpc::Listeners {
+        main: listener,
+        ops: Some(ops),
+        metrics: None,
+    };
+    let server = tokio::spawn(gaitq::grpc::serve_with(listeners, store, config, async {
+        let _ = stopped.await;
+    }));
     let ops_channel = tonic::transport::Channel::from_shared(format!("http://{ops_addr}"))
         .unwrap()
         .connect()

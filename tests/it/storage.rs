@@ -49,7 +49,11 @@ async fn checkpoints_are_saved_together_or_not_at_all(b: Backend) {
     let mut a = open_session(&store, "s-a", &cal.calibration_id).await;
     let mut b2 = open_session(&store, "s-b", &cal.calibration_id).await;
     // A long linger: everything below is handed over well within it.
-    let writer = CheckpointWriter::spawn(store.clone(), Duration::from_millis(300));
+    let writer = CheckpointWriter::spawn(
+        store.clone(),
+        Duration::from_millis(300),
+        Default::default(),
+    );
 
     a.state.accepted = 10;
     b2.state.accepted = 5;
@@ -97,7 +101,8 @@ async fn checkpoints_are_saved_together_or_not_at_all(b: Backend) {
 
     // An urgent checkpoint (its stream is about to wait for it) does not
     // wait out the linger, and takes the round's others along.
-    let writer = CheckpointWriter::spawn(store.clone(), Duration::from_secs(600));
+    let writer =
+        CheckpointWriter::spawn(store.clone(), Duration::from_secs(600), Default::default());
     a.state.accepted = 25;
     b2.state.accepted = 6;
     let pb = writer.submit(&store, b2.clone(), frames(6..=6), false);
