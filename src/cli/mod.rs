@@ -9,6 +9,7 @@ mod compare;
 mod config;
 mod demo;
 mod dev_credentials;
+mod health;
 mod load;
 mod replay;
 mod report;
@@ -58,6 +59,8 @@ enum Command {
     Audit(audit::AuditCommand),
     /// Write a throwaway CA, certificates, a JWKS and tokens for trying a secured server.
     DevCredentials(dev_credentials::DevCredentialsArgs),
+    /// Ask a server's health service whether it serves (exit 0 only if it does).
+    Health(health::HealthArgs),
 }
 
 /// Parses the arguments and runs the command.
@@ -91,6 +94,7 @@ pub fn main() -> ExitCode {
         Command::Load(args) => load::load(args),
         Command::Audit(cmd) => audit::audit(cmd),
         Command::DevCredentials(args) => dev_credentials::dev_credentials(args),
+        Command::Health(args) => health::health(args),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

@@ -312,3 +312,23 @@ async fn the_load_generator_runs_bounded_and_reports() {
     assert!(String::from_utf8_lossy(&o.stderr).contains("loopback"));
     app.finish().await;
 }
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn the_health_command_says_whether_a_server_serves() {
+    let mut app = spawn_app(Backend::Sqlite).await.unwrap();
+    let server = format!("http://{}", app.addr);
+    let ask = |server: String| {
+        tokio::task::spawn_blocking(move || {
+            Command::new(env!("CARGO_BIN_EXE_gaitq"))
+                .args(["health", "--server", &server])
+                .output()
+                .unwrap()
+        })
+    };
+    let up = ask(server.clone()).await.unwrap();
+    assert!(up.status.success(), "{up:?}");
+    assert_eq!(String::from_utf8_lossy(&up.stdout).trim(), "SERVING");
+    app.shut_down().await;
+    let down = ask(server).await.unwrap();
+    assert!(!down.status.success());
+}
