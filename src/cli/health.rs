@@ -15,25 +15,12 @@ pub struct HealthArgs {
 }
 
 pub fn health(a: HealthArgs) -> Result<()> {
-    gaitq::sys::runtime()?.block_on(async {
-        let channel = tonic::transport::Endpoint::from_shared(a.server.clone())?
-            .connect_timeout(std::time::Duration::from_secs(2))
-            .timeout(std::time::Duration::from_secs(2))
-            .connect()
-            .await
-            .with_context(|| format!("reaching {}", a.server))?;
-        let status = tonic_health::pb::health_client::HealthClient::new(channel)
-            .check(tonic_health::pb::HealthCheckRequest {
-                service: a.service.clone(),
-            })
-            .await
-            .with_context(|| format!("asking {} about `{}`", a.server, a.service))?
-            .into_inner()
-            .status();
-        println!("{}", status.as_str_name());
-        if status != tonic_health::pb::health_check_response::ServingStatus::Serving {
-            bail!("{} does not serve `{}`", a.server, a.service);
-        }
-        Ok(())
-    })
+    let status = gaitq::sys::runtime()?
+        .block_on(gaitq::grpc::client::health(&a.server, &a.service))
+        .with_context(|| format!("asking {} about `{}`", a.server, a.service))?;
+    println!("{status}");
+    if status != "SERVING" {
+        bail!("{} does not serve `{}`", a.server, a.service);
+    }
+    Ok(())
 }

@@ -7,7 +7,7 @@
 mod reads;
 mod views;
 
-pub use reads::{fetch_calibration, fetch_session, fetch_session_angles, stored_session};
+pub use reads::{fetch_calibration, fetch_session, fetch_session_angles, health, stored_session};
 pub use views::{
     AngleRange, CalibrationInfo, GaitInfo, Rejected, SessionInfo, SideGaitInfo, status_name,
 };

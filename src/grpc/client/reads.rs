@@ -108,3 +108,24 @@ pub async fn stored_session(
         calibration,
     })
 }
+
+/// What a server's grpc.health.v1 says of `service` ("" for the whole
+/// server): `SERVING`, `NOT_SERVING`, …
+pub async fn health(server: &str, service: &str) -> Result<String, ReplayError> {
+    let channel = super::endpoint(server, &Credentials::default())?
+        .timeout(std::time::Duration::from_secs(2))
+        .connect()
+        .await
+        .map_err(|source| ReplayError::Connect {
+            server: server.to_owned(),
+            source,
+        })?;
+    let status = tonic_health::pb::health_client::HealthClient::new(channel)
+        .check(tonic_health::pb::HealthCheckRequest {
+            service: service.to_owned(),
+        })
+        .await?
+        .into_inner()
+        .status();
+    Ok(status.as_str_name().to_owned())
+}
