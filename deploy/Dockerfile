@@ -6,6 +6,8 @@
 # reachable: see deploy/README.md).
 ARG RUNTIME_BASE=debian:bookworm-slim
 ARG BINARY_STAGE=build
+# The built binary the prebuilt stage packages.
+ARG BINARY=target/release/gaitq
 
 FROM rust:1.95-bookworm AS build
 WORKDIR /src
@@ -13,7 +15,8 @@ COPY . .
 RUN cargo build --release --locked --bin gaitq
 
 FROM scratch AS prebuilt
-COPY target/release/gaitq /src/target/release/gaitq
+ARG BINARY
+COPY ${BINARY} /src/target/release/gaitq
 
 # hadolint ignore=DL3006
 FROM ${BINARY_STAGE} AS binary
@@ -21,6 +24,7 @@ FROM ${BINARY_STAGE} AS binary
 # hadolint ignore=DL3006
 FROM ${RUNTIME_BASE} AS runtime
 COPY --from=binary /src/target/release/gaitq /usr/local/bin/gaitq
+COPY --chown=10001:10001 deploy/data/ /var/lib/gaitq/
 # A numeric user, so that runAsNonRoot can check it; no shell is needed to run.
 USER 10001:10001
 WORKDIR /var/lib/gaitq
