@@ -46,7 +46,7 @@ enum Command {
     /// One command for a newcomer: a server in-process, the real Xsens trial through gRPC, a report.
     Demo(demo::DemoArgs),
     /// Run the gRPC service (migrates the database first).
-    Serve(serve::ServeArgs),
+    Serve(Box<serve::ServeArgs>),
     /// Run the database migrations and exit.
     Migrate(args::DatabaseArgs),
     /// Load-test a running server over loopback (bounded in time and count).
@@ -89,7 +89,7 @@ pub fn main() -> ExitCode {
         Command::Report(args) => report::report(args),
         Command::Replay(args) => replay::replay(args),
         Command::Demo(args) => demo::demo(args),
-        Command::Serve(args) => serve::serve(args),
+        Command::Serve(args) => serve::serve(*args),
         Command::Migrate(args) => serve::migrate(args),
         Command::Load(args) => load::load(args),
         Command::Audit(cmd) => audit::audit(cmd),

@@ -57,6 +57,9 @@ pub struct ServeArgs {
     /// Seconds after which a connection is closed once its streams end (spreads gateways over new servers).
     #[arg(long, env = "GAITQ_MAX_CONNECTION_AGE")]
     pub max_connection_age: Option<f64>,
+    /// Export spans (one per RPC and stream, one per checkpoint round) over OTLP/gRPC to this collector.
+    #[arg(long, env = "GAITQ_OTLP_ENDPOINT", value_name = "URL")]
+    pub otlp_endpoint: Option<String>,
     /// Serve Prometheus text at http://ADDR/metrics (plaintext; no patient or session ids in it).
     #[arg(long, env = "GAITQ_METRICS_LISTEN", value_name = "ADDR")]
     pub metrics_listen: Option<SocketAddr>,
@@ -129,17 +132,61 @@ pub struct SecurityArgs {
 }
 
 pub fn init_logging(format: LogFormat) {
+    let _ = init_telemetry(format, None);
+}
+
+/// Logs to stderr and, given an OTLP endpoint, spans to it; must run in
+/// the async runtime when there is an endpoint (its exporter lives there).
+/// The provider returned is shut down (flushed) by the caller.
+fn init_telemetry(
+    format: LogFormat,
+    otlp: Option<&str>,
+) -> Result<Option<opentelemetry_sdk::trace::SdkTracerProvider>> {
+    use opentelemetry::trace::TracerProvider;
     use tracing_subscriber::EnvFilter;
+    use tracing_subscriber::layer::SubscriberExt;
+    use tracing_subscriber::util::SubscriberInitExt;
     let filter = EnvFilter::try_from_default_env().unwrap_or_else(|_| EnvFilter::new("info"));
     // Colours only on a terminal: a file or a pipe gets plain text.
-    let builder = tracing_subscriber::fmt()
-        .with_env_filter(filter)
-        .with_ansi(std::io::IsTerminal::is_terminal(&std::io::stderr()))
+    let ansi = std::io::IsTerminal::is_terminal(&std::io::stderr());
+    let fmt = tracing_subscriber::fmt::layer()
+        .with_ansi(ansi)
         .with_writer(std::io::stderr);
-    let _ = match format {
-        LogFormat::Text => builder.try_init(),
-        LogFormat::Json => builder.json().try_init(),
+    let fmt: Box<dyn tracing_subscriber::Layer<_> + Send + Sync> = match format {
+        LogFormat::Text => Box::new(fmt),
+        LogFormat::Json => Box::new(fmt.json()),
     };
+    let provider = match otlp {
+        None => None,
+        Some(endpoint) => {
+            use opentelemetry_otlp::WithExportConfig;
+            let exporter = opentelemetry_otlp::SpanExporter::builder()
+                .with_tonic()
+                .with_endpoint(endpoint)
+                .with_timeout(Duration::from_secs(3))
+                .build()
+                .with_context(|| format!("the OTLP exporter to {endpoint}"))?;
+            Some(
+                opentelemetry_sdk::trace::SdkTracerProvider::builder()
+                    .with_resource(
+                        opentelemetry_sdk::Resource::builder()
+                            .with_service_name("gaitq")
+                            .build(),
+                    )
+                    .with_batch_exporter(exporter)
+                    .build(),
+            )
+        }
+    };
+    let otel = provider
+        .as_ref()
+        .map(|p| tracing_opentelemetry::layer().with_tracer(p.tracer("gaitq")));
+    let _ = tracing_subscriber::registry()
+        .with(filter)
+        .with(fmt)
+        .with(otel)
+        .try_init();
+    Ok(provider)
 }
 
 fn runtime() -> Result<tokio::runtime::Runtime> {
@@ -162,7 +209,6 @@ pub fn serve(args: ServeArgs) -> Result<()> {
         print!("{}", resolved(&args));
         return Ok(());
     }
-    init_logging(args.log_format);
     let seconds = |s: f64, name: &str| -> Result<Duration> {
         Duration::try_from_secs_f64(s)
             .with_context(|| format!("--{name} must be a non-negative number of seconds"))
@@ -187,11 +233,7 @@ pub fn serve(args: ServeArgs) -> Result<()> {
         );
     }
     let authenticated = !sources.is_empty() || sec.client_ca.is_some();
-    match exposure(args.listen, tls.is_some(), authenticated, sec.insecure) {
-        Ok(Some(warning)) => tracing::warn!("{warning}"),
-        Ok(None) => {}
-        Err(refusal) => bail!("{refusal}"),
-    }
+    let tls_on = tls.is_some();
     let mut config = ServerConfig {
         max_batch_frames: args.max_batch_frames.max(1),
         drain: seconds(args.drain_seconds, "drain-seconds")?,
@@ -215,7 +257,15 @@ pub fn serve(args: ServeArgs) -> Result<()> {
             .into(),
         duration: seconds(args.lease_seconds, "lease-seconds")?,
     };
-    runtime()?.block_on(async move {
+    let runtime = runtime()?;
+    let traces = runtime
+        .block_on(async { init_telemetry(args.log_format, args.otlp_endpoint.as_deref()) })?;
+    match exposure(args.listen, tls_on, authenticated, sec.insecure) {
+        Ok(Some(warning)) => tracing::warn!("{warning}"),
+        Ok(None) => {}
+        Err(refusal) => bail!("{refusal}"),
+    }
+    let served = runtime.block_on(async move {
         if !sources.is_empty() {
             let jwt = JwtVerifier::start(JwtConfig {
                 sources,
@@ -264,8 +314,16 @@ pub fn serve(args: ServeArgs) -> Result<()> {
         };
         serve_with(listeners, store.clone(), config, shutdown).await?;
         store.close().await;
-        Ok(())
-    })
+        anyhow::Ok(())
+    });
+    // The spans are flushed after the drain, before the process ends.
+    if let Some(provider) = traces
+        && let Err(e) = runtime
+            .block_on(async { tokio::task::spawn_blocking(move || provider.shutdown()).await })?
+    {
+        eprintln!("gaitq: the last spans were not exported: {e}");
+    }
+    served
 }
 
 pub fn migrate(args: DatabaseArgs) -> Result<()> {
@@ -353,6 +411,12 @@ fn resolved(a: &ServeArgs) -> String {
         "metrics_listen",
         a.metrics_listen
             .map_or("# unset".to_owned(), |v| format!("{:?}", v.to_string())),
+    );
+    line(
+        "otlp_endpoint",
+        a.otlp_endpoint
+            .as_ref()
+            .map_or("# unset".to_owned(), |v| format!("{v:?}")),
     );
     line("grpc_web", a.grpc_web.to_string());
     line("cors_origins", format!("{:?}", a.cors_origins));

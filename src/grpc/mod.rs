@@ -33,6 +33,7 @@ mod queries;
 pub mod requests;
 mod server;
 mod service;
+mod telemetry;
 
 pub use context::{LogKey, ServerConfig, TlsConfig};
 pub use error::{ERROR_DOMAIN, Reason, ServiceError, reason_of};

@@ -4,8 +4,9 @@
 
 use super::context::Context;
 use super::pb::{self, gait_service_server::GaitService};
-use super::{align, calibrate, joint_angles, queries};
+use super::{align, calibrate, joint_angles, queries, telemetry};
 use tonic::{Request, Response, Status, Streaming};
+use tracing::Instrument;
 
 /// The service: a thin table over the handlers.
 pub struct GaitServiceImpl(Context);
@@ -22,8 +23,10 @@ impl GaitService for GaitServiceImpl {
         &self,
         request: Request<Streaming<pb::CalibrateRequest>>,
     ) -> Result<Response<pb::CalibrateResponse>, Status> {
+        let span = telemetry::rpc_span(request.metadata(), "Calibrate");
         self.0
             .observe("Calibrate", false, calibrate::calibrate(&self.0, request))
+            .instrument(span)
             .await
     }
 
@@ -33,8 +36,10 @@ impl GaitService for GaitServiceImpl {
         &self,
         request: Request<Streaming<pb::AlignRequest>>,
     ) -> Result<Response<Self::AlignStreamStream>, Status> {
+        let span = telemetry::rpc_span(request.metadata(), "AlignStream");
         self.0
             .observe("AlignStream", false, align::align_stream(&self.0, request))
+            .instrument(span)
             .await
     }
 
@@ -44,12 +49,14 @@ impl GaitService for GaitServiceImpl {
         &self,
         request: Request<Streaming<pb::JointAnglesRequest>>,
     ) -> Result<Response<Self::ComputeJointAnglesStream>, Status> {
+        let span = telemetry::rpc_span(request.metadata(), "ComputeJointAngles");
         self.0
             .observe(
                 "ComputeJointAngles",
                 false,
                 joint_angles::compute_joint_angles(&self.0, request),
             )
+            .instrument(span)
             .await
     }
 
@@ -57,12 +64,14 @@ impl GaitService for GaitServiceImpl {
         &self,
         request: Request<pb::RegisterPatientRequest>,
     ) -> Result<Response<pb::Patient>, Status> {
+        let span = telemetry::rpc_span(request.metadata(), "RegisterPatient");
         self.0
             .observe(
                 "RegisterPatient",
                 true,
                 queries::register_patient(&self.0, request),
             )
+            .instrument(span)
             .await
     }
 
@@ -70,12 +79,14 @@ impl GaitService for GaitServiceImpl {
         &self,
         request: Request<pb::GetCalibrationRequest>,
     ) -> Result<Response<pb::Calibration>, Status> {
+        let span = telemetry::rpc_span(request.metadata(), "GetCalibration");
         self.0
             .observe(
                 "GetCalibration",
                 true,
                 queries::get_calibration(&self.0, request),
             )
+            .instrument(span)
             .await
     }
 
@@ -83,12 +94,14 @@ impl GaitService for GaitServiceImpl {
         &self,
         request: Request<pb::ListCalibrationsRequest>,
     ) -> Result<Response<pb::ListCalibrationsResponse>, Status> {
+        let span = telemetry::rpc_span(request.metadata(), "ListCalibrations");
         self.0
             .observe(
                 "ListCalibrations",
                 true,
                 queries::list_calibrations(&self.0, request),
             )
+            .instrument(span)
             .await
     }
 
@@ -96,8 +109,10 @@ impl GaitService for GaitServiceImpl {
         &self,
         request: Request<pb::GetSessionRequest>,
     ) -> Result<Response<pb::SessionSummary>, Status> {
+        let span = telemetry::rpc_span(request.metadata(), "GetSession");
         self.0
             .observe("GetSession", true, queries::get_session(&self.0, request))
+            .instrument(span)
             .await
     }
 
@@ -107,12 +122,14 @@ impl GaitService for GaitServiceImpl {
         &self,
         request: Request<pb::GetSessionAnglesRequest>,
     ) -> Result<Response<Self::GetSessionAnglesStream>, Status> {
+        let span = telemetry::rpc_span(request.metadata(), "GetSessionAngles");
         self.0
             .observe(
                 "GetSessionAngles",
                 true,
                 queries::get_session_angles(&self.0, request),
             )
+            .instrument(span)
             .await
     }
 
@@ -120,12 +137,14 @@ impl GaitService for GaitServiceImpl {
         &self,
         request: Request<pb::ListSessionsRequest>,
     ) -> Result<Response<pb::ListSessionsResponse>, Status> {
+        let span = telemetry::rpc_span(request.metadata(), "ListSessions");
         self.0
             .observe(
                 "ListSessions",
                 true,
                 queries::list_sessions(&self.0, request),
             )
+            .instrument(span)
             .await
     }
 
@@ -133,12 +152,14 @@ impl GaitService for GaitServiceImpl {
         &self,
         request: Request<pb::ListAuditEventsRequest>,
     ) -> Result<Response<pb::ListAuditEventsResponse>, Status> {
+        let span = telemetry::rpc_span(request.metadata(), "ListAuditEvents");
         self.0
             .observe(
                 "ListAuditEvents",
                 true,
                 queries::list_audit_events(&self.0, request),
             )
+            .instrument(span)
             .await
     }
 }

@@ -15,7 +15,7 @@ use crate::sys::metrics::Metrics;
 use std::sync::Arc;
 use std::time::Duration;
 use tokio::sync::{Semaphore, mpsc, oneshot};
-use tracing::warn;
+use tracing::{Instrument, warn};
 
 /// At most this many checkpoints in one transaction.
 const MAX_PER_TRANSACTION: usize = 256;
@@ -143,10 +143,15 @@ async fn write_rounds(
             round.push(job);
         }
         let (store, metrics) = (store.clone(), metrics.clone());
-        tokio::spawn(async move {
-            write_round(&store, round, &metrics).await;
-            drop(slot);
-        });
+        // One span per round (never per frame).
+        let span = tracing::info_span!("checkpoint_round", checkpoints = round.len());
+        tokio::spawn(
+            async move {
+                write_round(&store, round, &metrics).await;
+                drop(slot);
+            }
+            .instrument(span),
+        );
     }
     // Let the rounds in flight finish before the writer is gone.
     let _ = slots.acquire_many(parallel as u32).await;

@@ -15,4 +15,5 @@ mod service;
 mod storage;
 mod support;
 mod tools;
+mod traces;
 mod web;
