@@ -10,6 +10,7 @@ mod config;
 mod demo;
 mod dev_credentials;
 mod health;
+mod json_log;
 mod load;
 mod replay;
 mod report;

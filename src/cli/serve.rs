@@ -154,7 +154,7 @@ fn init_telemetry(
         .with_writer(std::io::stderr);
     let fmt: Box<dyn tracing_subscriber::Layer<_> + Send + Sync> = match format {
         LogFormat::Text => Box::new(fmt),
-        LogFormat::Json => Box::new(fmt.json()),
+        LogFormat::Json => Box::new(fmt.event_format(super::json_log::TracedJson)),
     };
     let provider = match otlp {
         None => None,

@@ -1,7 +1,7 @@
 //! The load generator's engine: N concurrent sessions, each its own patient
 //! (calibrated first), send simulated gait at R Hz in messages of B frames
-//! (R = 0: as fast as the server takes them) for a fixed time or frame
-//! count, then half-close. Latency is from sending a message to receiving
+//! (R = 0: as fast as the server takes them) for a fixed time from when
+//! its session is open, or a frame count, then half-close. Latency is from sending a message to receiving
 //! its angle batch. Bounded in time and count; the caller checks the
 //! address is loopback.
 
@@ -171,7 +171,7 @@ impl Prepared {
         let plan = &self.plan;
         let totals = Arc::new(Totals::default());
         let started = Instant::now();
-        let deadline = started + plan.duration;
+        let duration = plan.duration;
         let mut tasks = tokio::task::JoinSet::new();
         for i in 0..plan.streams {
             let stream = OneStream {
@@ -185,7 +185,7 @@ impl Prepared {
                 batch: plan.batch,
                 max_frames: plan.max_frames,
                 started,
-                deadline,
+                duration,
                 totals: totals.clone(),
                 // Spread the streams' phases over one send period.
                 phase: Duration::from_secs_f64(if plan.rate > 0.0 {
@@ -226,7 +226,8 @@ struct OneStream {
     batch: usize,
     max_frames: u64,
     started: Instant,
-    deadline: Instant,
+    /// How long each stream sends, from when its session is open.
+    duration: Duration,
     totals: Arc<Totals>,
     phase: Duration,
 }
@@ -234,8 +235,9 @@ struct OneStream {
 /// The state of one stream's requests.
 struct Sender {
     start: Option<pb::JointAnglesRequest>,
-    /// Resolves when the server has opened the session.
-    opened: Option<tokio::sync::oneshot::Receiver<()>>,
+    /// Resolves when the server has opened the session, with the moment
+    /// the stream stops sending.
+    opened: Option<tokio::sync::oneshot::Receiver<Instant>>,
     /// Slept once before the first batch, to spread the streams' ticks.
     phase: Option<Duration>,
     period: Option<Duration>,
@@ -258,10 +260,11 @@ impl Sender {
             return Some((start, self));
         }
         // Frames follow once the session is open (or never, if it fails).
-        if let Some(on_open) = self.opened.take()
-            && on_open.await.is_err()
-        {
-            return None;
+        if let Some(on_open) = self.opened.take() {
+            match on_open.await {
+                Ok(deadline) => self.deadline = deadline,
+                Err(_) => return None,
+            }
         }
         if let Some(phase) = self.phase.take() {
             tokio::time::sleep(phase).await;
@@ -302,7 +305,7 @@ impl Sender {
 impl OneStream {
     async fn run(mut self) {
         let sent: Arc<Mutex<VecDeque<Instant>>> = Arc::default();
-        let (opened, on_open) = tokio::sync::oneshot::channel::<()>();
+        let (opened, on_open) = tokio::sync::oneshot::channel::<Instant>();
         let sender = Sender {
             start: Some(requests::session_start(&self.patient, "load", None)),
             opened: Some(on_open),
@@ -313,7 +316,8 @@ impl OneStream {
             seq: 0,
             batch: self.batch,
             max_frames: self.max_frames,
-            deadline: self.deadline,
+            // Set when the session is open.
+            deadline: Instant::now(),
             motion: self.motion.clone(),
             sent: sent.clone(),
         };
@@ -323,7 +327,7 @@ impl OneStream {
         let mut responses = match self.client.compute_joint_angles(requests).await {
             Ok(r) => {
                 lock(&totals.opens).push(saturating_u32(t_open.elapsed(), 1_000));
-                let _ = opened.send(());
+                let _ = opened.send(Instant::now() + self.duration);
                 r.into_inner()
             }
             Err(e) => {

@@ -284,8 +284,8 @@ async fn the_load_generator_runs_bounded_and_reports() {
         .unwrap()
         .parse()
         .unwrap();
-    // 3 streams × 20 or 21 ticks (one at t = 0, then every 50 ms up to the
-    // 1 s deadline) × 5 frames.
+    // 3 streams × 20 or 21 ticks (one when its session is open, then every
+    // 50 ms up to 1 s after that) × 5 frames.
     assert!((300..=315).contains(&frames), "{out}");
     assert!(out.contains("errors               0"), "{out}");
     assert!(out.contains("p99"), "{out}");

@@ -59,7 +59,9 @@ async fn an_rpc_span_reaches_the_collector_with_the_callers_parent() {
             "sqlite::memory:",
         ])
         .args(["--otlp-endpoint", &format!("http://{collector_addr}")])
-        .env("RUST_LOG", "info")
+        .args(["--log-format", "json"])
+        // sqlx logs its queries at debug level, inside the RPC's span.
+        .env("RUST_LOG", "info,sqlx=debug")
         .stdout(Stdio::null())
         .stderr(Stdio::piped())
         .spawn()
@@ -70,7 +72,13 @@ async fn an_rpc_span_reaches_the_collector_with_the_callers_parent() {
         .map_while(Result::ok)
         .find(|l| l.contains("gaitq serving"))
         .expect("the server came up");
-    std::thread::spawn(move || for _ in lines.map_while(Result::ok) {});
+    let logged = Arc::new(Mutex::new(vec![serving.clone()]));
+    let sink = logged.clone();
+    let reader = std::thread::spawn(move || {
+        for l in lines.map_while(Result::ok) {
+            sink.lock().unwrap().push(l);
+        }
+    });
     let at = serving.find("127.0.0.1:").unwrap();
     let port: String = serving[at + 10..]
         .chars()
@@ -100,6 +108,21 @@ async fn an_rpc_span_reaches_the_collector_with_the_callers_parent() {
             .success()
     );
     assert!(gaitq.wait().unwrap().success());
+    reader.join().unwrap();
+    // Every log line is JSON, and those logged in the RPC carry its trace.
+    let lines = logged.lock().unwrap().clone();
+    let json: Vec<serde_json::Value> = lines
+        .iter()
+        .map(|l| serde_json::from_str(l).unwrap_or_else(|e| panic!("not JSON ({e}): {l}")))
+        .collect();
+    let traced: Vec<&serde_json::Value> =
+        json.iter().filter(|j| j["trace_id"] == TRACE_ID).collect();
+    assert!(!traced.is_empty(), "no log line of the trace: {lines:?}");
+    assert!(
+        traced
+            .iter()
+            .all(|j| j["span_id"].as_str().is_some_and(|s| s.len() == 16))
+    );
     let spans = collector.0.lock().unwrap().clone();
     let rpc = spans
         .iter()
