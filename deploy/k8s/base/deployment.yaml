@@ -40,6 +40,11 @@ spec:
                 secretKeyRef:
                   name: gaitq-db-app
                   key: uri
+            # TLS to PostgreSQL, verifying the cluster's certificate.
+            - name: PGSSLMODE
+              value: verify-full
+            - name: PGSSLROOTCERT
+              value: /etc/gaitq/db-ca/ca.crt
             - name: GAITQ_LOG_KEY
               valueFrom:
                 secretKeyRef:
@@ -92,6 +97,9 @@ spec:
             - name: jwks
               mountPath: /etc/gaitq/jwks
               readOnly: true
+            - name: db-ca
+              mountPath: /etc/gaitq/db-ca
+              readOnly: true
             - name: tmp
               mountPath: /tmp
       volumes:
@@ -104,5 +112,13 @@ spec:
         - name: jwks
           configMap:
             name: gaitq-jwks
+        - name: db-ca
+          secret:
+            secretName: gaitq-db-ca
+            # The single-node overlay has no PostgreSQL.
+            optional: true
+            items:
+              - key: ca.crt
+                path: ca.crt
         - name: tmp
           emptyDir: {}
