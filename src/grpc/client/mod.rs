@@ -142,15 +142,20 @@ pub fn bearer(credentials: &Credentials) -> Result<BearerToken, ReplayError> {
     }
 }
 
-/// A client of `server` with the settings every gaitq client uses.
-pub async fn connect(server: &str, credentials: &Credentials) -> Result<GaitClient, ReplayError> {
-    let channel = endpoint(server, credentials)?
+/// Connects `endpoint` (of `server`), naming the server in the error.
+async fn open_channel(server: &str, endpoint: Endpoint) -> Result<Channel, ReplayError> {
+    endpoint
         .connect()
         .await
         .map_err(|source| ReplayError::Connect {
             server: server.to_owned(),
             source,
-        })?;
+        })
+}
+
+/// A client of `server` with the settings every gaitq client uses.
+pub async fn connect(server: &str, credentials: &Credentials) -> Result<GaitClient, ReplayError> {
+    let channel = open_channel(server, endpoint(server, credentials)?).await?;
     Ok(
         GaitServiceClient::with_interceptor(channel, bearer(credentials)?)
             .max_decoding_message_size(MAX_MESSAGE_BYTES),

@@ -112,14 +112,9 @@ pub async fn stored_session(
 /// What a server's grpc.health.v1 says of `service` ("" for the whole
 /// server): `SERVING`, `NOT_SERVING`, …
 pub async fn health(server: &str, service: &str) -> Result<String, ReplayError> {
-    let channel = super::endpoint(server, &Credentials::default())?
-        .timeout(std::time::Duration::from_secs(2))
-        .connect()
-        .await
-        .map_err(|source| ReplayError::Connect {
-            server: server.to_owned(),
-            source,
-        })?;
+    let endpoint = super::endpoint(server, &Credentials::default())?
+        .timeout(std::time::Duration::from_secs(2));
+    let channel = super::open_channel(server, endpoint).await?;
     let status = tonic_health::pb::health_client::HealthClient::new(channel)
         .check(tonic_health::pb::HealthCheckRequest {
             service: service.to_owned(),
