@@ -81,6 +81,16 @@ pub async fn fresh_database(
 
 pub async fn spawn_app_with(backend: Backend, config: ServerConfig) -> Option<TestApp> {
     let (url, postgres) = fresh_database(backend, "sqlite::memory:").await?;
+    Some(spawn_app_at(url, postgres, config).await)
+}
+
+/// The server on a database of the test's choosing (`postgres`: the base
+/// URL and the database's name, to drop it at the end).
+pub async fn spawn_app_at(
+    url: String,
+    postgres: Option<(String, String)>,
+    config: ServerConfig,
+) -> TestApp {
     let store = Store::connect(&DatabaseUrl::new(url))
         .await
         .expect("connect");
@@ -96,7 +106,7 @@ pub async fn spawn_app_with(backend: Backend, config: ServerConfig) -> Option<Te
     let channel = Channel::from_shared(format!("http://{addr}"))
         .unwrap()
         .connect_lazy();
-    Some(TestApp {
+    TestApp {
         addr,
         client: GaitServiceClient::new(channel.clone()),
         channel,
@@ -104,7 +114,7 @@ pub async fn spawn_app_with(backend: Backend, config: ServerConfig) -> Option<Te
         shutdown: Some(tx),
         server: Some(server),
         postgres,
-    })
+    }
 }
 
 impl TestApp {

@@ -12,6 +12,8 @@ mod app;
 #[path = "../it/support.rs"]
 mod support;
 
+mod disk;
+
 use app::{Backend, spawn_app_with};
 use gaitq::grpc::client::{ReplayOptions, replay};
 use gaitq::grpc::{ServerConfig, pb, reason_of};
