@@ -1,7 +1,9 @@
 //! The offline pipeline shared by the CLI tools: calibrate a recording on
 //! its still window, then solve every frame.
 
-use crate::kinematics::{Calibration, CalibrationError, CalibrationOptions, Solver};
+use crate::kinematics::{
+    Calibration, CalibrationError, CalibrationMethod, CalibrationOptions, Solver,
+};
 use crate::model::AngleSeries;
 use crate::model::Recording;
 use std::ops::Range;
@@ -26,6 +28,23 @@ impl Window {
             Window::Between(a, b) => rec.window(a, b),
         }
     }
+}
+
+/// The window and options of a walking calibration on `rec`: an N-pose of
+/// `npose_s` from the recording's start, then `walk_s` of movement.
+pub fn walking_window(
+    rec: &Recording,
+    npose_s: f64,
+    walk_s: f64,
+    options: &CalibrationOptions,
+) -> (Window, CalibrationOptions) {
+    let npose = Window::FirstSeconds(npose_s).frames(rec);
+    let options = CalibrationOptions {
+        method: CalibrationMethod::Walking,
+        npose_frames: npose.len(),
+        ..*options
+    };
+    (Window::FirstSeconds(npose_s + walk_s), options)
 }
 
 /// Calibrates on `window` and computes the angles of every frame.

@@ -36,6 +36,23 @@ pub struct SimulateArgs {
     /// Turn rate after the N-pose, degrees per second.
     #[arg(long, default_value_t = 0.0, allow_hyphen_values = true)]
     pub turn_deg_per_s: f64,
+    /// Turn round (180° in 2 s) every this many seconds after the N-pose; 0: never.
+    #[arg(long, default_value_t = 0.0)]
+    pub turn_round_every: f64,
+    /// One-sided, non-zero-mean secondary motions on the right leg (8° hip
+    /// rotation, 3° knee adduction, −5° knee rotation, 15 % more knee flexion, 6° toe-out).
+    #[arg(long)]
+    pub lopsided: bool,
+    /// Each sensor's heading offset, drawn from ±this many degrees (180: any heading, as
+    /// with 6-D fusion).
+    #[arg(long, default_value_t = 0.0)]
+    pub mag_offset_deg: f64,
+    /// Each sensor's heading drift, drawn from ±this, degrees per minute.
+    #[arg(long, default_value_t = 0.0)]
+    pub mag_drift_deg_per_min: f64,
+    /// A sudden heading step of the right shank's sensor: DEG,AT_S (degrees, at seconds).
+    #[arg(long, value_parser = parse_step, allow_hyphen_values = true)]
+    pub mag_step_deg: Option<(f64, f64)>,
     /// The random number generator's seed (not the paper).
     #[arg(long, default_value_t = 1)]
     pub seed: u64,
@@ -53,6 +70,12 @@ pub fn simulate(a: SimulateArgs) -> Result<()> {
             "--duration and --rate must be positive, --npose-seconds and --noise-deg not negative"
         );
     }
+    if !((0.0..=180.0).contains(&a.mag_offset_deg) && a.mag_drift_deg_per_min >= 0.0) {
+        bail!("--mag-offset-deg must be within 0..=180 and --mag-drift-deg-per-min not negative");
+    }
+    if a.turn_round_every != 0.0 && a.turn_round_every < 4.0 {
+        bail!("--turn-round-every must be 0 (never) or at least 4 seconds");
+    }
     let sim = run_simulation(&SimOptions {
         motion: a.motion,
         duration_s: a.duration,
@@ -63,6 +86,11 @@ pub fn simulate(a: SimulateArgs) -> Result<()> {
         forward_axis_error_deg: a.forward_axis_error_deg,
         heading_deg: a.heading_deg,
         turn_deg_per_s: a.turn_deg_per_s,
+        turn_round_every_s: a.turn_round_every,
+        lopsided: a.lopsided,
+        mag_offset_deg: a.mag_offset_deg,
+        mag_drift_deg_per_min: a.mag_drift_deg_per_min,
+        mag_step: a.mag_step_deg,
         seed: a.seed,
     });
     write_file(&a.output, |w| recording_csv::write(w, &sim.recording))?;
@@ -75,4 +103,16 @@ pub fn simulate(a: SimulateArgs) -> Result<()> {
         a.truth.display()
     );
     Ok(())
+}
+
+/// `DEG,AT_S`: a heading step of DEG degrees at AT_S seconds.
+fn parse_step(s: &str) -> Result<(f64, f64), String> {
+    let bad = || format!("`{s}` is not DEG,AT_S (for example 20,300)");
+    let (deg, at) = s.split_once(',').ok_or_else(bad)?;
+    let deg: f64 = deg.trim().parse().map_err(|_| bad())?;
+    let at: f64 = at.trim().parse().map_err(|_| bad())?;
+    if !(deg.is_finite() && at.is_finite() && at >= 0.0) {
+        return Err(bad());
+    }
+    Ok((deg, at))
 }

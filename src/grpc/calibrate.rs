@@ -48,6 +48,11 @@ async fn calibrate_stream(
 
     let mut gate = FrameGate::default();
     let mut frames = Vec::new();
+    // For a walking calibration: how many accepted frames lie within the
+    // N-pose (by their time stamps, from the first accepted frame's).
+    let npose_us = (npose_seconds(&start)? * 1e6) as i64;
+    let (mut first_us, mut npose_frames) = (None, 0usize);
+    let mut last_us = 0i64;
     let (mut rejected, mut first_rejection) = (0u64, None);
     let mut batches = Batches::new(svc.config.max_batch_frames);
     let stopped = svc.lifecycle.stopped();
@@ -69,7 +74,14 @@ async fn calibrate_stream(
         }
         for f in &batch.frames {
             match gate.admit(&RawFrame::from(f)) {
-                Admission::Accept(frame) => frames.push(frame),
+                Admission::Accept(frame) => {
+                    let t0 = *first_us.get_or_insert(f.timestamp_us);
+                    if f.timestamp_us - t0 < npose_us {
+                        npose_frames += 1;
+                    }
+                    last_us = last_us.max(f.timestamp_us - t0);
+                    frames.push(frame)
+                }
                 Admission::Duplicate => {}
                 Admission::Reject(reason) => {
                     rejected += 1;
@@ -78,6 +90,22 @@ async fn calibrate_stream(
             }
         }
     }
+    if options.method == CalibrationMethod::Walking {
+        let movement_s = (last_us - npose_us) as f64 / 1e6;
+        if movement_s > MAX_MOVEMENT_S {
+            return Err(ServiceError::invalid(
+                "frames",
+                format!(
+                    "{movement_s:.1} s of movement after the N-pose: send at most {MAX_MOVEMENT_S} s"
+                ),
+            )
+            .into());
+        }
+    }
+    let options = CalibrationOptions {
+        npose_frames,
+        ..options
+    };
     let mut calibration =
         Calibration::compute(&frames, &options).map_err(ServiceError::from_calibration)?;
     if let Some(first) = first_rejection {
@@ -109,12 +137,34 @@ async fn calibrate_stream(
     })
 }
 
+/// The most movement a walking calibration takes, seconds.
+const MAX_MOVEMENT_S: f64 = 60.0;
+/// The N-pose of a walking calibration when `npose_seconds` is 0.
+const DEFAULT_NPOSE_S: f64 = 2.0;
+
+/// The N-pose length a walking calibration asks for (0 for the N-pose method,
+/// whose every frame is still).
+fn npose_seconds(start: &pb::CalibrationStart) -> Result<f64, ServiceError> {
+    if start.method != pb::CalibrationMethod::Walking as i32 {
+        return Ok(f64::INFINITY);
+    }
+    match start.npose_seconds {
+        0.0 => Ok(DEFAULT_NPOSE_S),
+        x if x.is_finite() && x > 0.0 && x <= 30.0 => Ok(x),
+        x => Err(ServiceError::invalid(
+            "start.npose_seconds",
+            format!("must be more than 0 and at most 30 seconds, got {x}"),
+        )),
+    }
+}
+
 /// The options a `CalibrationStart` asks for; unset fields take defaults.
 fn calibration_options(start: &pb::CalibrationStart) -> Result<CalibrationOptions, ServiceError> {
     let method = match pb::CalibrationMethod::try_from(start.method) {
         Ok(pb::CalibrationMethod::Unspecified | pb::CalibrationMethod::NPose) => {
             CalibrationMethod::NPose
         }
+        Ok(pb::CalibrationMethod::Walking) => CalibrationMethod::Walking,
         Err(_) => {
             return Err(ServiceError::invalid(
                 "start.method",
@@ -149,5 +199,7 @@ fn calibration_options(start: &pb::CalibrationStart) -> Result<CalibrationOption
         pelvis_forward_axis,
         stillness_limit_deg,
         reference_pose,
+        npose_frames: 0,
+        fallback_to_static: start.fallback_to_static,
     })
 }

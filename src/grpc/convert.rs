@@ -132,6 +132,7 @@ pub fn calibration(c: &StoredCalibration) -> pb::Calibration {
         created_at: rfc3339(c.created_at_us),
         method: match cal.method {
             crate::kinematics::CalibrationMethod::NPose => pb::CalibrationMethod::NPose as i32,
+            crate::kinematics::CalibrationMethod::Walking => pb::CalibrationMethod::Walking as i32,
         },
         sensor_to_segment: SEGMENTS
             .iter()
@@ -146,6 +147,7 @@ pub fn calibration(c: &StoredCalibration) -> pb::Calibration {
             .map(|s| pb::SensorQuality {
                 segment: s.name().to_owned(),
                 stillness_deg: cal.quality[s.index()].stillness_deg,
+                jitter_deg: cal.quality[s.index()].jitter_deg,
                 samples: cal.quality[s.index()].samples as u32,
             })
             .collect(),
@@ -155,6 +157,27 @@ pub fn calibration(c: &StoredCalibration) -> pb::Calibration {
         reference_pose: Some(pose_to_pb(&cal.reference_pose)),
         window_frames: cal.window_frames as u32,
         frames_rejected: c.frames_rejected,
+        walking: cal.walking.as_ref().map(walking_fit),
+    }
+}
+
+fn walking_fit(w: &crate::kinematics::WalkingFit) -> pb::WalkingFit {
+    pb::WalkingFit {
+        knees: w
+            .knees
+            .iter()
+            .map(|k| pb::KneeFit {
+                side: k.side.name().to_owned(),
+                hinge_fit: k.hinge_fit,
+                excitation: k.excitation,
+                cycles: k.cycles as u32,
+                heading_agreement_deg: k.heading_agreement_deg,
+                used: k.used,
+            })
+            .collect(),
+        npose_frames: w.npose_frames as u32,
+        movement_frames: w.movement_frames as u32,
+        declared_axis_error_deg: w.declared_axis_error_deg,
     }
 }
 

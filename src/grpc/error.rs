@@ -224,6 +224,9 @@ impl ServiceError {
                 format!("frames.{segment}"),
                 message,
             ),
+            CalibrationError::NotEnoughMovement { .. } => {
+                Self::precondition(Reason::CalibrationRefused, "frames", message)
+            }
             CalibrationError::ForwardAxisVertical { .. } => Self::precondition(
                 Reason::CalibrationRefused,
                 "start.pelvis_forward_axis",

@@ -34,8 +34,8 @@ pub mod stats;
 
 pub use angles::{FrameAngles, JointAngles, SensorFrame};
 pub use calibration::{
-    Calibration, CalibrationError, CalibrationMethod, CalibrationOptions, ForwardAxis,
-    ReferencePose, SensorQuality,
+    Calibration, CalibrationError, CalibrationMethod, CalibrationOptions, ForwardAxis, KneeFit,
+    ReferencePose, SensorQuality, WalkingFit,
 };
 pub use rotation::{Axis, Sequence};
 pub use skeleton::{AngleKind, Joint, JointKind, SEGMENTS, Segment, Side};

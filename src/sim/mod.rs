@@ -42,6 +42,20 @@ pub struct SimOptions {
     pub heading_deg: f64,
     /// How fast the subject turns after the N-pose, degrees per second.
     pub turn_deg_per_s: f64,
+    /// Every this many seconds after the N-pose the subject turns round
+    /// (180° in two seconds, alternating left and right); 0: never.
+    pub turn_round_every_s: f64,
+    /// One-sided, non-zero-mean secondary motions ([`Motion::pose_of`]).
+    pub lopsided: bool,
+    /// What each sensor's fusion believes north to be: its heading offset
+    /// is drawn uniformly from ±this many degrees (180: any heading).
+    pub mag_offset_deg: f64,
+    /// Each sensor's heading drift, drawn uniformly from ±this, degrees
+    /// per minute.
+    pub mag_drift_deg_per_min: f64,
+    /// A sudden heading step of the right shank's sensor (a magnet near
+    /// it): degrees, and when, seconds.
+    pub mag_step: Option<(f64, f64)>,
     pub seed: u64,
 }
 
@@ -57,6 +71,11 @@ impl Default for SimOptions {
             forward_axis_error_deg: 0.0,
             heading_deg: 30.0,
             turn_deg_per_s: 0.0,
+            turn_round_every_s: 0.0,
+            lopsided: false,
+            mag_offset_deg: 0.0,
+            mag_drift_deg_per_min: 0.0,
+            mag_step: None,
             seed: 1,
         }
     }
@@ -105,19 +124,36 @@ pub fn simulate(opt: &SimOptions) -> Simulation {
             elementary(Axis::Y, if out > 0.0 { 0.0 } else { std::f64::consts::PI })
         }
     });
+    // Heading errors from a stream of their own, so that the mounts and
+    // the noise do not change with them.
+    let mut mag = Rng::new(opt.seed ^ 0x6d61_6721);
+    let offsets = SEGMENTS.map(|_| mag.uniform(-1.0, 1.0) * opt.mag_offset_deg.to_radians());
+    let drifts =
+        SEGMENTS.map(|_| mag.uniform(-1.0, 1.0) * opt.mag_drift_deg_per_min.to_radians() / 60.0);
     let n = (opt.duration_s * opt.rate_hz).round().max(1.0) as usize;
     let sigma = opt.noise_deg.to_radians();
     let mut recording = Recording::default();
     let mut truth = AngleSeries::default();
     for i in 0..n {
         let t = i as f64 / opt.rate_hz;
-        let pose = opt.motion.pose(t, opt.npose_s);
-        let heading =
-            (opt.heading_deg + opt.turn_deg_per_s * (t - opt.npose_s).max(0.0)).to_radians();
+        let pose = opt.motion.pose_of(t, opt.npose_s, opt.lopsided);
+        let since = (t - opt.npose_s).max(0.0);
+        let heading = (opt.heading_deg
+            + opt.turn_deg_per_s * since
+            + turned_round(since, opt.turn_round_every_s))
+        .to_radians();
         let segments = segment_orientations(heading, &pose);
         let mut frame = SensorFrame::default();
         for s in SEGMENTS {
-            let clean = segments[s.index()] * mounts[s.index()].inverse();
+            let mut error = offsets[s.index()] + drifts[s.index()] * t;
+            if let Some((deg, at)) = opt.mag_step
+                && s == Segment::RightShank
+                && t >= at
+            {
+                error += deg.to_radians();
+            }
+            let clean =
+                elementary(Axis::Z, error) * segments[s.index()] * mounts[s.index()].inverse();
             frame.orientations[s.index()] = Some(if sigma > 0.0 {
                 clean * rng.small_rotation(sigma)
             } else {
@@ -136,6 +172,24 @@ pub fn simulate(opt: &SimOptions) -> Simulation {
         truth,
         mounts,
     }
+}
+
+/// How far (degrees) a subject who turns round every `every` seconds has
+/// turned `since` seconds after the N-pose: 180° per turn, each over two
+/// seconds (smoothly), alternately to the left and to the right.
+fn turned_round(since: f64, every: f64) -> f64 {
+    if every <= 0.0 {
+        return 0.0;
+    }
+    let done = (since / every).floor();
+    let into = since - done * every;
+    let current = ((into - (every - 2.0)) / 2.0).clamp(0.0, 1.0);
+    let current = current * current * (3.0 - 2.0 * current);
+    // Alternating: after an even number of turns the subject faces the
+    // start again.
+    let base = if done as i64 % 2 == 0 { 0.0 } else { 180.0 };
+    let dir = if done as i64 % 2 == 0 { 1.0 } else { -1.0 };
+    base + dir * 180.0 * current
 }
 
 /// `q_GB` of every segment for a subject facing `heading` with the given pose.

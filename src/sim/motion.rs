@@ -39,6 +39,14 @@ impl Motion {
 
     /// The pose at time `t` for a recording whose N-pose lasts `npose_s`.
     pub fn pose(self, t: f64, npose_s: f64) -> Pose {
+        self.pose_of(t, npose_s, false)
+    }
+
+    /// [`Motion::pose`], optionally lopsided: one-sided secondary motions
+    /// with a non-zero mean on the right leg (a steady 8° internal hip
+    /// rotation, 3° knee adduction, −5° knee rotation, 15 % more knee
+    /// flexion, 6° of toe-out), blended in like the motion.
+    pub fn pose_of(self, t: f64, npose_s: f64, lopsided: bool) -> Pose {
         let since = t - npose_s;
         if since <= 0.0 {
             return Pose::default();
@@ -50,6 +58,13 @@ impl Motion {
             Motion::SitToStand => sit_to_stand(phase),
             Motion::StepUp => step_up(phase),
         };
+        if lopsided {
+            pose.joints[RH][2] += 8.0;
+            pose.joints[RK][0] *= 1.15;
+            pose.joints[RK][1] += 3.0;
+            pose.joints[RK][2] -= 5.0;
+            pose.joints[RA][2] -= 6.0;
+        }
         pose.scale(w);
         pose
     }

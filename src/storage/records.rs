@@ -4,7 +4,9 @@
 use crate::kinematics::calibration::{ReferencePose, SensorQuality};
 use crate::kinematics::gait::{SessionFigures, SideEvents, SideFigures};
 use crate::kinematics::stats::AngleStats;
-use crate::kinematics::{Calibration, CalibrationMethod, ForwardAxis, Quat, SEGMENTS};
+use crate::kinematics::{
+    Calibration, CalibrationMethod, ForwardAxis, KneeFit, Quat, SEGMENTS, Side, WalkingFit,
+};
 use crate::session::{FrameGate, SeqSet, SessionState};
 use nalgebra::{Quaternion, Vector3};
 use serde::{Deserialize, Serialize};
@@ -31,11 +33,61 @@ pub(super) struct CalibrationBody {
     /// q_SB per segment, (w, x, y, z).
     q_sb: [[f64; 4]; 7],
     stillness_deg: [f64; 7],
+    #[serde(default)]
+    jitter_deg: [f64; 7],
     samples: [usize; 7],
     window_frames: usize,
     warnings: Vec<String>,
     stillness_limit_deg: f64,
     frames_rejected: u64,
+    #[serde(default)]
+    walking: Option<WalkingBody>,
+}
+
+#[derive(Serialize, Deserialize)]
+struct WalkingBody {
+    /// Left, right: hinge fit, excitation, cycles, heading agreement, used.
+    knees: [(f64, f64, usize, f64, bool); 2],
+    npose_frames: usize,
+    movement_frames: usize,
+    declared_axis_error_deg: Option<f64>,
+}
+
+impl WalkingBody {
+    fn new(w: &WalkingFit) -> WalkingBody {
+        WalkingBody {
+            knees: w.knees.map(|k| {
+                (
+                    k.hinge_fit,
+                    k.excitation,
+                    k.cycles,
+                    k.heading_agreement_deg,
+                    k.used,
+                )
+            }),
+            npose_frames: w.npose_frames,
+            movement_frames: w.movement_frames,
+            declared_axis_error_deg: w.declared_axis_error_deg,
+        }
+    }
+
+    fn into_domain(self) -> WalkingFit {
+        let [l, r] = self.knees;
+        let knee = |side, (hinge_fit, excitation, cycles, heading_agreement_deg, used)| KneeFit {
+            side,
+            hinge_fit,
+            excitation,
+            cycles,
+            heading_agreement_deg,
+            used,
+        };
+        WalkingFit {
+            knees: [knee(Side::Left, l), knee(Side::Right, r)],
+            npose_frames: self.npose_frames,
+            movement_frames: self.movement_frames,
+            declared_axis_error_deg: self.declared_axis_error_deg,
+        }
+    }
 }
 
 impl CalibrationBody {
@@ -49,11 +101,13 @@ impl CalibrationBody {
             heading_rad: cal.heading_rad,
             q_sb: cal.sensor_to_segment.map(|q| [q.w, q.i, q.j, q.k]),
             stillness_deg: cal.quality.map(|q| q.stillness_deg),
+            jitter_deg: cal.quality.map(|q| q.jitter_deg),
             samples: cal.quality.map(|q| q.samples),
             window_frames: cal.window_frames,
             warnings: cal.warnings.clone(),
             stillness_limit_deg: c.stillness_limit_deg,
             frames_rejected: c.frames_rejected,
+            walking: cal.walking.as_ref().map(WalkingBody::new),
         }
     }
 
@@ -68,6 +122,7 @@ impl CalibrationBody {
             .map(|[w, x, y, z]| Quat::new_normalize(Quaternion::new(w, x, y, z)));
         let quality = SEGMENTS.map(|s| SensorQuality {
             stillness_deg: self.stillness_deg[s.index()],
+            jitter_deg: self.jitter_deg[s.index()],
             samples: self.samples[s.index()],
         });
         Ok((
@@ -82,6 +137,7 @@ impl CalibrationBody {
                 quality,
                 window_frames: self.window_frames,
                 warnings: self.warnings,
+                walking: self.walking.map(WalkingBody::into_domain),
             },
             self.stillness_limit_deg,
             self.frames_rejected,

@@ -16,4 +16,5 @@ mod storage;
 mod support;
 mod tools;
 mod traces;
+mod walking;
 mod web;

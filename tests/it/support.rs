@@ -49,3 +49,23 @@ pub fn max_series_diff(a: &AngleSeries, b: &AngleSeries) -> f64 {
         .map(|(x, y)| max_diff(x, y))
         .fold(0.0, f64::max)
 }
+
+/// The worst RMSE over the 18 angles of two series on the same frames,
+/// degrees.
+pub fn worst_rmse(truth: &AngleSeries, got: &AngleSeries) -> f64 {
+    assert_eq!(truth.len(), got.len());
+    let mut sums = [[0.0f64; 3]; 6];
+    for (t, g) in truth.frames.iter().zip(&got.frames) {
+        for ((sum, t), g) in sums.iter_mut().zip(&t.joints).zip(&g.joints) {
+            let (t, g) = (t.expect("truth"), g.expect("angle"));
+            for k in 0..3 {
+                sum[k] += (t[k] - g[k]).powi(2);
+            }
+        }
+    }
+    let n = truth.len() as f64;
+    sums.iter()
+        .flatten()
+        .map(|s| (s / n).sqrt())
+        .fold(0.0, f64::max)
+}

@@ -3,6 +3,9 @@
 //! dispatches on the [`CalibrationMethod`] to a file of its own per method.
 
 mod n_pose;
+pub mod walking;
+
+pub use walking::{KneeFit, WalkingFit};
 
 use super::Quat;
 use super::angles::{SensorFrame, joint_rotation};
@@ -18,18 +21,22 @@ use std::str::FromStr;
 pub enum CalibrationMethod {
     #[default]
     NPose,
+    /// An N-pose, then walking: the heading from the knees
+    /// ([`walking`]).
+    Walking,
 }
 
 impl CalibrationMethod {
     pub const fn name(self) -> &'static str {
         match self {
             CalibrationMethod::NPose => "n_pose",
+            CalibrationMethod::Walking => "walking",
         }
     }
 
     /// The method named `name` (as [`CalibrationMethod::name`] spells it).
     pub fn parse(name: &str) -> Option<CalibrationMethod> {
-        [CalibrationMethod::NPose]
+        [CalibrationMethod::NPose, CalibrationMethod::Walking]
             .into_iter()
             .find(|m| m.name() == name)
     }
@@ -160,10 +167,18 @@ impl ReferencePose {
 pub struct CalibrationOptions {
     pub method: CalibrationMethod,
     pub pelvis_forward_axis: ForwardAxis,
-    /// The largest angle (degrees) a sensor may stray from its mean during
-    /// the window; more fails the calibration.
+    /// The largest movement (degrees) of a sensor during the still window:
+    /// the largest angle of a short moving mean from the window's mean
+    /// (see [`MeanOrientation`](crate::kinematics::mean::MeanOrientation)),
+    /// so that sensor jitter does not count; more fails the calibration.
     pub stillness_limit_deg: f64,
     pub reference_pose: ReferencePose,
+    /// For [`CalibrationMethod::Walking`]: how many of the frames are the
+    /// still N-pose; the movement follows them.
+    pub npose_frames: usize,
+    /// For [`CalibrationMethod::Walking`]: when the movement cannot
+    /// calibrate, use the N-pose method (with a warning) instead of failing.
+    pub fallback_to_static: bool,
 }
 
 impl CalibrationOptions {
@@ -177,15 +192,20 @@ impl Default for CalibrationOptions {
             pelvis_forward_axis: ForwardAxis::plus_z(),
             stillness_limit_deg: Self::DEFAULT_STILLNESS_LIMIT_DEG,
             reference_pose: ReferencePose::default(),
+            npose_frames: 0,
+            fallback_to_static: false,
         }
     }
 }
 
 /// How one sensor behaved during the calibration window.
-#[derive(Clone, Copy, Debug, PartialEq)]
+#[derive(Clone, Copy, Debug, PartialEq, Default)]
 pub struct SensorQuality {
-    /// The largest angle of a sample from the sensor's mean, degrees.
+    /// Movement: the largest angle of a short moving mean from the
+    /// sensor's mean, degrees (what the stillness limit applies to).
     pub stillness_deg: f64,
+    /// Jitter: the RMS angle of the samples from the mean, degrees.
+    pub jitter_deg: f64,
     /// How many samples of this sensor the window held.
     pub samples: usize,
 }
@@ -205,6 +225,8 @@ pub struct Calibration {
     /// The number of frames in the window.
     pub window_frames: usize,
     pub warnings: Vec<String>,
+    /// What the movement showed, for a walking calibration.
+    pub walking: Option<WalkingFit>,
 }
 
 /// Why a calibration failed.
@@ -215,11 +237,12 @@ pub enum CalibrationError {
     #[error("sensor {segment} has no sample in the calibration window")]
     NoSamples { segment: Segment },
     #[error(
-        "sensor {segment} moved {angle_deg:.2}° during calibration, more than the stillness limit of {limit_deg}°"
+        "sensor {segment} moved {angle_deg:.2}° during calibration (jitter {jitter_deg:.2}° RMS), more than the stillness limit of {limit_deg}°"
     )]
     SensorMoved {
         segment: Segment,
         angle_deg: f64,
+        jitter_deg: f64,
         limit_deg: f64,
     },
     #[error(
@@ -229,6 +252,11 @@ pub enum CalibrationError {
         axis: ForwardAxis,
         from_vertical_deg: f64,
     },
+    #[error(
+        "the movement after the N-pose cannot calibrate the knees: the best knee flexed past {}° {cycles} times (excitation {excitation:.3}); walk at least five strides or do three sit-to-stands",
+        walking::CYCLE_FLEXION_DEG
+    )]
+    NotEnoughMovement { cycles: usize, excitation: f64 },
     #[error("{field}: {reason}")]
     InvalidOption { field: &'static str, reason: String },
 }
@@ -252,6 +280,7 @@ impl Calibration {
     ) -> Result<Calibration, CalibrationError> {
         match options.method {
             CalibrationMethod::NPose => n_pose::n_pose(frames, options),
+            CalibrationMethod::Walking => walking::walking(frames, options),
         }
     }
 }

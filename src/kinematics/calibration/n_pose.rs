@@ -24,6 +24,24 @@ pub(super) fn n_pose(
     window: &[SensorFrame],
     options: &CalibrationOptions,
 ) -> Result<Calibration, CalibrationError> {
+    let mut still = still_means(window, options)?;
+    let heading = declared_heading(&still.means, options, &mut still.warnings)?;
+    Ok(calibration(options, still, heading, window.len()))
+}
+
+/// Every sensor's mean orientation over a still window, with its quality
+/// figures and warnings.
+pub(super) struct StillWindow {
+    pub means: [Quat; 7],
+    pub quality: [SensorQuality; 7],
+    pub warnings: Vec<String>,
+}
+
+/// Checks the options and the window's stillness, and averages it.
+pub(super) fn still_means(
+    window: &[SensorFrame],
+    options: &CalibrationOptions,
+) -> Result<StillWindow, CalibrationError> {
     let limit = options.stillness_limit_deg;
     if !(limit.is_finite() && limit > 0.0) {
         return Err(CalibrationError::InvalidOption {
@@ -53,24 +71,22 @@ pub(super) fn n_pose(
 
     let mut warnings = Vec::new();
     let mut means = [Quat::identity(); 7];
-    let mut quality = [SensorQuality {
-        stillness_deg: 0.0,
-        samples: 0,
-    }; 7];
+    let mut quality = [SensorQuality::default(); 7];
     for seg in SEGMENTS {
         let samples = window.iter().filter_map(|f| f.orientations[seg.index()]);
         let m = markley_mean(samples).ok_or(CalibrationError::NoSamples { segment: seg })?;
-        if m.max_deviation_deg > limit {
+        if m.movement_deg > limit {
             return Err(CalibrationError::SensorMoved {
                 segment: seg,
-                angle_deg: m.max_deviation_deg,
+                angle_deg: m.movement_deg,
+                jitter_deg: m.jitter_deg,
                 limit_deg: limit,
             });
         }
-        if m.max_deviation_deg > 0.5 * limit {
+        if m.movement_deg > 0.5 * limit {
             warnings.push(format!(
                 "{seg} moved {:.2}° during calibration (limit {limit}°)",
-                m.max_deviation_deg
+                m.movement_deg
             ));
         }
         if m.samples < window.len() {
@@ -82,7 +98,8 @@ pub(super) fn n_pose(
         }
         means[seg.index()] = m.mean;
         quality[seg.index()] = SensorQuality {
-            stillness_deg: m.max_deviation_deg,
+            stillness_deg: m.movement_deg,
+            jitter_deg: m.jitter_deg,
             samples: m.samples,
         };
     }
@@ -92,7 +109,19 @@ pub(super) fn n_pose(
             window.len()
         ));
     }
+    Ok(StillWindow {
+        means,
+        quality,
+        warnings,
+    })
+}
 
+/// `ψ0` from the declared pelvis forward axis.
+pub(super) fn declared_heading(
+    means: &[Quat; 7],
+    options: &CalibrationOptions,
+    warnings: &mut Vec<String>,
+) -> Result<f64, CalibrationError> {
     let axis = options.pelvis_forward_axis;
     let forward_g = means[Segment::Pelvis.index()] * axis.vector();
     let from_vertical_deg = forward_g.z.clamp(-1.0, 1.0).acos().to_degrees();
@@ -109,20 +138,31 @@ pub(super) fn n_pose(
             90.0 - from_vertical_deg
         ));
     }
-    let heading = forward_g.y.atan2(forward_g.x);
+    Ok(forward_g.y.atan2(forward_g.x))
+}
+
+/// The calibration that puts every segment at `B0 = q_z(ψ0) ⊗ C` (times
+/// the declared reference pose) at the still window's mean.
+pub(super) fn calibration(
+    options: &CalibrationOptions,
+    still: StillWindow,
+    heading: f64,
+    window_frames: usize,
+) -> Calibration {
     let b0 = body_frame(heading);
     let offsets = options.reference_pose.segment_offsets();
+    let means = still.means;
     let sensor_to_segment =
         SEGMENTS.map(|s| means[s.index()].conjugate() * b0 * offsets[s.index()]);
-
-    Ok(Calibration {
+    Calibration {
         method: options.method,
-        pelvis_forward_axis: axis,
+        pelvis_forward_axis: options.pelvis_forward_axis,
         reference_pose: options.reference_pose,
         heading_rad: heading,
         sensor_to_segment,
-        quality,
-        window_frames: window.len(),
-        warnings,
-    })
+        quality: still.quality,
+        window_frames,
+        warnings: still.warnings,
+        walking: None,
+    }
 }
