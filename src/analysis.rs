@@ -2,7 +2,7 @@
 //! its still window, then solve every frame.
 
 use crate::kinematics::{
-    Calibration, CalibrationError, CalibrationMethod, CalibrationOptions, Solver,
+    Calibration, CalibrationError, CalibrationMethod, CalibrationOptions, Solver, StreamSolver,
 };
 use crate::model::AngleSeries;
 use crate::model::Recording;
@@ -42,6 +42,7 @@ pub fn walking_window(
     let options = CalibrationOptions {
         method: CalibrationMethod::Walking,
         npose_frames: npose.len(),
+        rate_hz: rec.rate_hz().unwrap_or(options.rate_hz),
         ..*options
     };
     (Window::FirstSeconds(npose_s + walk_s), options)
@@ -55,9 +56,13 @@ pub fn solve_recording(
 ) -> Result<(Calibration, AngleSeries), CalibrationError> {
     let range = window.frames(rec);
     let calibration = Calibration::compute(&rec.frames[range], options)?;
-    let solver = Solver::new(&calibration);
-    let mut frames = Vec::with_capacity(rec.len());
-    solver.joint_angles_batch(&rec.frames, &mut frames);
+    let mut solver = StreamSolver::new(&calibration);
+    let frames = rec
+        .times
+        .iter()
+        .zip(&rec.frames)
+        .map(|(t, f)| solver.solve(*t, f).1)
+        .collect();
     Ok((
         calibration,
         AngleSeries {

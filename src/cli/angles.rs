@@ -35,8 +35,8 @@ pub fn angles(args: AnglesArgs) -> Result<()> {
     if rec.is_empty() {
         bail!("{}: the recording holds no frames", args.input.display());
     }
-    let window = args.calibration.window()?;
-    let analysis = gaitq::analysis::analyze_recording(&rec, window, &args.calibration.options())
+    let (window, options) = args.calibration.resolve(&rec)?;
+    let analysis = gaitq::analysis::analyze_recording(&rec, window, &options)
         .with_context(|| format!("calibrating {}", args.input.display()))?;
     let (cal, series) = (&analysis.calibration, &analysis.angles);
     let is_mot = args
@@ -83,18 +83,22 @@ pub fn calibration_report(cal: &Calibration, t0: f64, t1: f64) -> String {
     );
     let _ = writeln!(
         s,
-        "  {:<12} {:>12} {:>8}",
-        "sensor", "stillness°", "samples"
+        "  {:<12} {:>10} {:>8} {:>8}",
+        "sensor", "movement°", "jitter°", "samples"
     );
     for seg in SEGMENTS {
         let q = cal.quality[seg.index()];
         let _ = writeln!(
             s,
-            "  {:<12} {:>12.3} {:>8}",
+            "  {:<12} {:>10.3} {:>8.3} {:>8}",
             seg.name(),
             q.stillness_deg,
+            q.jitter_deg,
             q.samples
         );
+    }
+    for line in cal.walking.iter().flat_map(|w| w.lines()) {
+        let _ = writeln!(s, "  {line}");
     }
     for w in &cal.warnings {
         let _ = writeln!(s, "  warning: {w}");

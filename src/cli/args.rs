@@ -3,8 +3,9 @@
 use anyhow::{Context, Result, bail};
 use clap::Args;
 use gaitq::analysis::Window;
-use gaitq::grpc::client::Credentials;
-use gaitq::kinematics::{CalibrationOptions, ForwardAxis};
+use gaitq::grpc::client::{CalibrationRequest, Credentials};
+use gaitq::kinematics::{CalibrationMethod, CalibrationOptions, ForwardAxis};
+use gaitq::model::Recording;
 use gaitq::storage::DatabaseUrl;
 use std::fs::File;
 use std::io::{BufWriter, Write};
@@ -13,6 +14,17 @@ use std::path::{Path, PathBuf};
 /// Calibration settings shared by every command that calibrates.
 #[derive(Debug, Args)]
 pub struct CalibrationArgs {
+    /// n-pose (still, the heading from the declared pelvis axis) or walking
+    /// (the N-pose, then walking or sit-to-stands: the heading from the knees).
+    #[arg(long, value_name = "METHOD", default_value = "n-pose", value_parser = parse_method)]
+    pub method: CalibrationMethod,
+    /// Walking: the movement after the N-pose, seconds (at most 60).
+    #[arg(long, value_name = "S", default_value_t = 30.0)]
+    pub walk_seconds: f64,
+    /// Walking: when the movement cannot calibrate, use the N-pose method
+    /// (with a warning) instead of failing.
+    #[arg(long)]
+    pub fallback_to_static: bool,
     /// Calibrate on the first S seconds of the recording (the still N-pose).
     #[arg(long, value_name = "S", default_value_t = 2.0, conflicts_with_all = ["npose_from", "npose_to"])]
     pub npose_seconds: f64,
@@ -52,9 +64,62 @@ impl CalibrationArgs {
         CalibrationOptions {
             pelvis_forward_axis: self.pelvis_forward_axis,
             stillness_limit_deg: self.stillness_limit_deg,
+            fallback_to_static: self.fallback_to_static,
             ..CalibrationOptions::default()
         }
     }
+
+    /// The frames to calibrate on and the options, for `rec`: the still
+    /// window, or for walking the N-pose and the movement after it.
+    pub fn resolve(&self, rec: &Recording) -> Result<(Window, CalibrationOptions)> {
+        let window = self.window()?;
+        let options = self.options();
+        if self.method == CalibrationMethod::NPose {
+            return Ok((window, options));
+        }
+        if !(self.walk_seconds > 0.0 && self.walk_seconds <= 60.0) {
+            bail!(
+                "--walk-seconds must be more than 0 and at most 60, got {}",
+                self.walk_seconds
+            );
+        }
+        let npose = window.frames(rec);
+        let (start, end) = match window {
+            Window::FirstSeconds(_) => (rec.times.first().copied().unwrap_or(0.0), None),
+            Window::Between(a, b) => (a, Some(b)),
+        };
+        let npose_end = end.unwrap_or(start + self.npose_seconds);
+        Ok((
+            Window::Between(start, npose_end + self.walk_seconds),
+            CalibrationOptions {
+                method: CalibrationMethod::Walking,
+                npose_frames: npose.len(),
+                rate_hz: rec.rate_hz().unwrap_or(options.rate_hz),
+                ..options
+            },
+        ))
+    }
+
+    /// What a client asks the server for.
+    pub fn request(&self) -> Result<CalibrationRequest> {
+        let npose_seconds = match (self.npose_from, self.npose_to) {
+            (Some(_), Some(_)) if self.method == CalibrationMethod::Walking => {
+                bail!("--method walking calibrates on the recording's start: use --npose-seconds")
+            }
+            _ => self.npose_seconds,
+        };
+        Ok(CalibrationRequest {
+            method: self.method,
+            pelvis_forward_axis: self.pelvis_forward_axis.to_string(),
+            npose_seconds,
+            fallback_to_static: self.fallback_to_static,
+        })
+    }
+}
+
+fn parse_method(s: &str) -> Result<CalibrationMethod, String> {
+    CalibrationMethod::parse(&s.replace('-', "_"))
+        .ok_or_else(|| format!("unknown calibration method `{s}` (n-pose, walking)"))
 }
 
 #[derive(Debug, Args)]

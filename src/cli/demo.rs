@@ -73,7 +73,7 @@ pub fn demo(a: DemoArgs) -> Result<()> {
             batch: 100,
             speed: 0.0,
             calibration_frames: Some(window),
-            pelvis_forward_axis: "+z".into(),
+            calibration: Default::default(),
             max_retries: 3,
         };
         let outcome = run_replay(&opt, &rec, progress_bar(rec.len())).await?;

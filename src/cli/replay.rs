@@ -87,7 +87,7 @@ pub fn replay(a: ReplayArgs) -> Result<()> {
     if rec.is_empty() {
         bail!("{}: no frames", a.file.display());
     }
-    let window = a.calibration.window()?.frames(&rec);
+    let window = a.calibration.resolve(&rec)?.0.frames(&rec);
     let opt = ReplayOptions {
         server: a.server.clone(),
         credentials: a.client.credentials()?,
@@ -96,7 +96,7 @@ pub fn replay(a: ReplayArgs) -> Result<()> {
         batch: a.batch.max(1),
         speed: if a.realtime { 1.0 } else { 0.0 },
         calibration_frames: (!a.use_stored_calibration).then_some(window),
-        pelvis_forward_axis: a.calibration.pelvis_forward_axis.to_string(),
+        calibration: a.calibration.request()?,
         max_retries: a.max_retries,
     };
     let outcome = gaitq::sys::runtime()

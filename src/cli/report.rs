@@ -61,12 +61,9 @@ pub fn report(a: ReportArgs) -> Result<()> {
             }
             (Some(input), None, None) => {
                 let (rec, import) = formats::import(input)?;
-                let analysis = gaitq::analysis::analyze_recording(
-                    &rec,
-                    a.calibration.window()?,
-                    &a.calibration.options(),
-                )
-                .with_context(|| format!("calibrating {}", input.display()))?;
+                let (window, options) = a.calibration.resolve(&rec)?;
+                let analysis = gaitq::analysis::analyze_recording(&rec, window, &options)
+                    .with_context(|| format!("calibrating {}", input.display()))?;
                 render_analysis(
                     &analysis,
                     input.display().to_string(),

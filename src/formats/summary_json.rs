@@ -51,6 +51,20 @@ pub fn summary(a: &Analysis, source: &str) -> Value {
             "heading_deg": cal.heading_rad.to_degrees(),
             "pelvis_forward_axis": cal.pelvis_forward_axis.to_string(),
             "stillness_deg": SEGMENTS.iter().map(|s| (s.name().to_owned(), json!(cal.quality[s.index()].stillness_deg))).collect::<serde_json::Map<_, _>>(),
+            "jitter_deg": SEGMENTS.iter().map(|s| (s.name().to_owned(), json!(cal.quality[s.index()].jitter_deg))).collect::<serde_json::Map<_, _>>(),
+            "walking": cal.walking.as_ref().map(|w| json!({
+                "npose_frames": w.npose_frames,
+                "movement_frames": w.movement_frames,
+                "declared_axis_error_deg": w.declared_axis_error_deg,
+                "knees": w.knees.iter().map(|k| json!({
+                    "side": k.side.name(),
+                    "hinge_fit": k.hinge_fit,
+                    "excitation": k.excitation,
+                    "cycles": k.cycles,
+                    "heading_agreement_deg": k.heading_agreement_deg,
+                    "used": k.used,
+                })).collect::<Vec<_>>(),
+            })),
             "warnings": cal.warnings,
         },
     })

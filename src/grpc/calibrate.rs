@@ -104,6 +104,13 @@ async fn calibrate_stream(
     }
     let options = CalibrationOptions {
         npose_frames,
+        // The frames' rate from their time stamps (the movement's
+        // stillness test needs time).
+        rate_hz: if last_us > 0 && frames.len() > 1 {
+            (frames.len() - 1) as f64 * 1e6 / last_us as f64
+        } else {
+            options.rate_hz
+        },
         ..options
     };
     let mut calibration =
@@ -201,5 +208,6 @@ fn calibration_options(start: &pb::CalibrationStart) -> Result<CalibrationOption
         reference_pose,
         npose_frames: 0,
         fallback_to_static: start.fallback_to_static,
+        rate_hz: CalibrationOptions::default().rate_hz,
     })
 }

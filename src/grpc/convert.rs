@@ -161,6 +161,40 @@ pub fn calibration(c: &StoredCalibration) -> pb::Calibration {
     }
 }
 
+/// A wire walking fit back in the domain (a knee of an unknown side is
+/// left out).
+fn walking_fit_from_pb(w: &pb::WalkingFit) -> crate::kinematics::WalkingFit {
+    use crate::kinematics::{KneeFit, Side};
+    let knee = |side: Side| {
+        let k = w.knees.iter().find(|k| k.side == side.name());
+        KneeFit {
+            side,
+            hinge_fit: k.map_or(0.0, |k| k.hinge_fit),
+            excitation: k.map_or(0.0, |k| k.excitation),
+            cycles: k.map_or(0, |k| k.cycles as usize),
+            heading_agreement_deg: k.map_or(0.0, |k| k.heading_agreement_deg),
+            used: k.is_some_and(|k| k.used),
+        }
+    };
+    crate::kinematics::WalkingFit {
+        knees: [knee(Side::Left), knee(Side::Right)],
+        npose_frames: w.npose_frames as usize,
+        movement_frames: w.movement_frames as usize,
+        declared_axis_error_deg: w.declared_axis_error_deg,
+        heading: crate::kinematics::heading::HeadingModel {
+            sensor_heading_rad: std::array::from_fn(|i| {
+                w.sensor_heading_deg
+                    .get(i)
+                    .copied()
+                    .unwrap_or(0.0)
+                    .to_radians()
+            }),
+            // The anchors stay on the server.
+            anchor: [(0.0, 1.0); 6],
+        },
+    }
+}
+
 fn walking_fit(w: &crate::kinematics::WalkingFit) -> pb::WalkingFit {
     pb::WalkingFit {
         knees: w
@@ -178,6 +212,12 @@ fn walking_fit(w: &crate::kinematics::WalkingFit) -> pb::WalkingFit {
         npose_frames: w.npose_frames as u32,
         movement_frames: w.movement_frames as u32,
         declared_axis_error_deg: w.declared_axis_error_deg,
+        sensor_heading_deg: w
+            .heading
+            .sensor_heading_rad
+            .iter()
+            .map(|c| crate::kinematics::heading::wrap_pi(*c).to_degrees())
+            .collect(),
     }
 }
 
@@ -325,6 +365,11 @@ pub fn calibration_info(c: &pb::Calibration) -> super::client::CalibrationInfo {
             .iter()
             .map(|q| (q.segment.clone(), q.stillness_deg, q.samples as usize))
             .collect(),
+        fit: c
+            .walking
+            .as_ref()
+            .map(|w| walking_fit_from_pb(w).lines())
+            .unwrap_or_default(),
         warnings: c.warnings.clone(),
     }
 }

@@ -20,6 +20,27 @@ pub fn calibration_start(patient_id: &str, pelvis_forward_axis: &str) -> pb::Cal
     }
 }
 
+/// The calibration start a client's request asks for.
+pub fn calibration_start_for(
+    patient_id: &str,
+    request: &super::client::CalibrationRequest,
+) -> pb::CalibrationStart {
+    use crate::kinematics::CalibrationMethod;
+    let method = match request.method {
+        CalibrationMethod::NPose => pb::CalibrationMethod::NPose,
+        CalibrationMethod::Walking => pb::CalibrationMethod::Walking,
+    };
+    pb::CalibrationStart {
+        method: method as i32,
+        npose_seconds: match request.method {
+            CalibrationMethod::Walking => request.npose_seconds,
+            CalibrationMethod::NPose => 0.0,
+        },
+        fallback_to_static: request.fallback_to_static,
+        ..calibration_start(patient_id, &request.pelvis_forward_axis)
+    }
+}
+
 /// A whole calibration stream: the start, then `frames` in messages of
 /// `batch` frames.
 pub fn calibrate_requests(

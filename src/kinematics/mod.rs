@@ -20,11 +20,14 @@
 //! - [`calibration`]: calibrations, one entry point dispatching on the
 //!   method (the seed's N-pose, §3.1).
 //! - [`solver`]: alignment and joint angles per frame (seed §3.2).
+//! - [`heading`]: per-joint heading correction while streaming, for
+//!   walking calibrations.
 //! - [`metrics`]: RMSE and CMC (seed eqs. 15–19).
 
 pub mod angles;
 pub mod calibration;
 pub mod gait;
+pub mod heading;
 pub mod mean;
 pub mod metrics;
 pub mod rotation;
@@ -39,7 +42,7 @@ pub use calibration::{
 };
 pub use rotation::{Axis, Sequence};
 pub use skeleton::{AngleKind, Joint, JointKind, SEGMENTS, Segment, Side};
-pub use solver::Solver;
+pub use solver::{Solver, StreamSolver};
 
 /// A unit quaternion in double precision: the only orientation type of the core.
 pub type Quat = nalgebra::UnitQuaternion<f64>;

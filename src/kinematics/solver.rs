@@ -12,6 +12,7 @@
 //! The solver allocates nothing per frame.
 
 use super::angles::{FrameAngles, SensorFrame, clinical_angles};
+use super::heading::{HeadingSettings, HeadingTracker, JointHeading};
 use super::rotation::{Axis, elementary};
 use super::skeleton::{Joint, SEGMENTS};
 use super::{Calibration, Quat};
@@ -98,9 +99,60 @@ impl Solver {
         out
     }
 
-    /// Appends the angles of every frame to `out` (reusing its capacity).
+    /// Appends the angles of every frame to `out` (reusing its capacity);
+    /// without heading correction (see [`StreamSolver`] for that).
     pub fn joint_angles_batch(&self, frames: &[SensorFrame], out: &mut Vec<FrameAngles>) {
         out.reserve(frames.len());
         out.extend(frames.iter().map(|f| self.joint_angles(f)));
+    }
+}
+
+/// A stream's solver: the calibration's [`Solver`] and, for a walking
+/// calibration, the stream's [`HeadingTracker`] in front of it. Offline
+/// and live sessions both solve through it, frame by frame in time order.
+#[derive(Clone, Debug)]
+pub struct StreamSolver {
+    solver: Solver,
+    heading: Option<HeadingTracker>,
+}
+
+impl StreamSolver {
+    pub fn new(calibration: &Calibration) -> StreamSolver {
+        StreamSolver {
+            solver: Solver::new(calibration),
+            heading: calibration.walking.as_ref().map(|w| {
+                HeadingTracker::new(
+                    &calibration.sensor_to_segment,
+                    w.heading,
+                    HeadingSettings::default(),
+                )
+            }),
+        }
+    }
+
+    pub fn solver(&self) -> &Solver {
+        &self.solver
+    }
+
+    /// The frame at `t` seconds, heading-corrected when tracked.
+    #[inline]
+    pub fn corrected(&mut self, t: f64, frame: &SensorFrame) -> SensorFrame {
+        match &mut self.heading {
+            Some(h) => h.correct(t, frame),
+            None => *frame,
+        }
+    }
+
+    /// The angles of the frame at `t` seconds and the segment orientations
+    /// `q_GB` they came from.
+    #[inline]
+    pub fn solve(&mut self, t: f64, frame: &SensorFrame) -> ([Option<Quat>; 7], FrameAngles) {
+        let frame = self.corrected(t, frame);
+        self.solver.solve(&frame)
+    }
+
+    /// Every joint's heading correction now; `None` when not tracked.
+    pub fn heading(&self) -> Option<[JointHeading; 6]> {
+        self.heading.as_ref().map(HeadingTracker::joints)
     }
 }

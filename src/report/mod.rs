@@ -22,6 +22,8 @@ pub struct CalibrationView {
     pub headline: String,
     /// Per sensor: segment name, stillness in degrees, samples.
     pub sensors: Vec<(String, f64, usize)>,
+    /// The walking calibration's fit, a line per figure.
+    pub fit: Vec<String>,
     pub warnings: Vec<String>,
 }
 
@@ -45,6 +47,7 @@ impl From<&Calibration> for CalibrationView {
                     )
                 })
                 .collect(),
+            fit: c.walking.as_ref().map(|w| w.lines()).unwrap_or_default(),
             warnings: c.warnings.clone(),
         }
     }
@@ -338,6 +341,9 @@ impl Report<'_> {
             );
         }
         h.push_str("</table>");
+        for line in &c.fit {
+            let _ = write!(h, "<p>{}</p>", esc(line));
+        }
         for w in &c.warnings {
             let _ = write!(h, "<p class=\"warn\">warning: {}</p>", esc(w));
         }

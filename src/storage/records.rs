@@ -3,6 +3,7 @@
 
 use crate::kinematics::calibration::{ReferencePose, SensorQuality};
 use crate::kinematics::gait::{SessionFigures, SideEvents, SideFigures};
+use crate::kinematics::heading::HeadingModel;
 use crate::kinematics::stats::AngleStats;
 use crate::kinematics::{
     Calibration, CalibrationMethod, ForwardAxis, KneeFit, Quat, SEGMENTS, Side, WalkingFit,
@@ -51,6 +52,9 @@ struct WalkingBody {
     npose_frames: usize,
     movement_frames: usize,
     declared_axis_error_deg: Option<f64>,
+    sensor_heading_rad: [f64; 7],
+    /// Per joint: the mean (w sin d, w cos d) of the calibration's movement.
+    anchor: [(f64, f64); 6],
 }
 
 impl WalkingBody {
@@ -68,6 +72,8 @@ impl WalkingBody {
             npose_frames: w.npose_frames,
             movement_frames: w.movement_frames,
             declared_axis_error_deg: w.declared_axis_error_deg,
+            sensor_heading_rad: w.heading.sensor_heading_rad,
+            anchor: w.heading.anchor,
         }
     }
 
@@ -86,6 +92,10 @@ impl WalkingBody {
             npose_frames: self.npose_frames,
             movement_frames: self.movement_frames,
             declared_axis_error_deg: self.declared_axis_error_deg,
+            heading: HeadingModel {
+                sensor_heading_rad: self.sensor_heading_rad,
+                anchor: self.anchor,
+            },
         }
     }
 }

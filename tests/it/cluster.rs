@@ -99,7 +99,7 @@ async fn three_servers_one_killed_every_session_completes_on_the_others() {
             batch: 10,
             speed: 2.0,
             calibration_frames: Some(rec.window(0.0, 2.0)),
-            pelvis_forward_axis: "+z".into(),
+            calibration: Default::default(),
             max_retries: 20,
         };
         let rec = rec.clone();

@@ -104,7 +104,7 @@ async fn sigkill_at_random_points_loses_nothing(b: Backend) {
             // Four times real time: a session streams for about 3.5 s.
             speed: 4.0,
             calibration_frames: Some(rec.window(0.0, 2.0)),
-            pelvis_forward_axis: "+z".into(),
+            calibration: Default::default(),
             max_retries: 30,
         };
         let answered = Arc::new(AtomicU64::new(0));

@@ -117,7 +117,7 @@ async fn replay_survives_a_cut_connection_with_every_frame_once(b: Backend) {
         batch: 20,
         speed: 4.0,
         calibration_frames: Some(rec.window(0.0, 2.0)),
-        pelvis_forward_axis: "+z".into(),
+        calibration: Default::default(),
         max_retries: 8,
     };
     let acked = Arc::new(AtomicU64::new(0));
@@ -198,7 +198,7 @@ async fn a_report_of_a_stored_session_has_its_curves_and_gait_cycles() {
         batch: 100,
         speed: 0.0,
         calibration_frames: Some(sim.recording.window(0.0, 2.0)),
-        pelvis_forward_axis: "+z".into(),
+        calibration: Default::default(),
         max_retries: 1,
     };
     let outcome = replay(&opt, &sim.recording, |_| {}).await.unwrap();

@@ -125,7 +125,7 @@ fn start_gateway(
         batch: 6,
         speed: 1.0,
         calibration_frames: Some(rec.window(0.0, 2.0)),
-        pelvis_forward_axis: "+z".into(),
+        calibration: Default::default(),
         max_retries: 10,
     };
     let total = rec.len() as u64;

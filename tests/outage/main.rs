@@ -92,7 +92,7 @@ async fn postgres_stopped_and_started_under_live_streams_loses_nothing() {
             // Real time: ten seconds of frames after the two-second N-pose.
             speed: 1.0,
             calibration_frames: Some(rec.window(0.0, 2.0)),
-            pelvis_forward_axis: "+z".into(),
+            calibration: Default::default(),
             max_retries: 10,
         };
         let rec = rec.clone();

@@ -74,8 +74,32 @@ pub struct ReplayOptions {
     pub speed: f64,
     /// Calibrate on these frames first; `None` uses the stored calibration.
     pub calibration_frames: Option<std::ops::Range<usize>>,
-    pub pelvis_forward_axis: String,
+    /// How to calibrate on them.
+    pub calibration: CalibrationRequest,
     pub max_retries: u32,
+}
+
+/// How a client asks to calibrate.
+#[derive(Clone, Debug, PartialEq)]
+pub struct CalibrationRequest {
+    pub method: crate::kinematics::CalibrationMethod,
+    /// The declared pelvis forward axis (`+z`, `-x`, … or `x,y,z`).
+    pub pelvis_forward_axis: String,
+    /// Walking: the N-pose at the start of the frames, seconds.
+    pub npose_seconds: f64,
+    /// Walking: use the N-pose method when the movement cannot calibrate.
+    pub fallback_to_static: bool,
+}
+
+impl Default for CalibrationRequest {
+    fn default() -> Self {
+        CalibrationRequest {
+            method: Default::default(),
+            pelvis_forward_axis: "+z".into(),
+            npose_seconds: 2.0,
+            fallback_to_static: false,
+        }
+    }
 }
 
 #[derive(Debug, thiserror::Error)]
@@ -178,7 +202,7 @@ pub async fn replay(
     let mut out = ReplayOutcome::default();
     let mut client = connect(&opt.server, &opt.credentials).await?;
     if let Some(range) = opt.calibration_frames.clone() {
-        let start = requests::calibration_start(&opt.patient_id, &opt.pelvis_forward_axis);
+        let start = requests::calibration_start_for(&opt.patient_id, &opt.calibration);
         let frames = requests::recording_frames(rec, range);
         let reqs = requests::calibrate_requests(start, &frames, opt.batch);
         out.calibration = client

@@ -82,6 +82,7 @@ pub async fn stored_session(
             cal.created_at
         ),
         sensors: cal.sensors,
+        fit: cal.fit,
         warnings: cal.warnings,
     };
     Ok(StoredSession {

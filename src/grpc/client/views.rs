@@ -17,6 +17,8 @@ pub struct CalibrationInfo {
     pub created_at: String,
     /// Per sensor: segment, stillness in degrees, samples.
     pub sensors: Vec<(String, f64, usize)>,
+    /// A walking calibration's fit, a line per figure.
+    pub fit: Vec<String>,
     pub warnings: Vec<String>,
 }
 

@@ -179,6 +179,9 @@ pub struct CalibrationOptions {
     /// For [`CalibrationMethod::Walking`]: when the movement cannot
     /// calibrate, use the N-pose method (with a warning) instead of failing.
     pub fallback_to_static: bool,
+    /// For [`CalibrationMethod::Walking`]: the frames' rate, Hz (the
+    /// movement's stillness test needs time).
+    pub rate_hz: f64,
 }
 
 impl CalibrationOptions {
@@ -194,6 +197,7 @@ impl Default for CalibrationOptions {
             reference_pose: ReferencePose::default(),
             npose_frames: 0,
             fallback_to_static: false,
+            rate_hz: 60.0,
         }
     }
 }

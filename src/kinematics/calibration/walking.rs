@@ -18,9 +18,11 @@ use super::n_pose::{StillWindow, calibration, declared_heading, n_pose, still_me
 use super::{Calibration, CalibrationError, CalibrationMethod, CalibrationOptions};
 use crate::kinematics::Quat;
 use crate::kinematics::angles::SensorFrame;
-use crate::kinematics::rotation::wrap;
-use crate::kinematics::skeleton::{Segment, Side};
+use crate::kinematics::heading::{HeadingModel, HeadingSettings, anchors, wrap_pi};
+use crate::kinematics::rotation::{Axis, elementary, wrap};
+use crate::kinematics::skeleton::{Joint, SEGMENTS, Segment, Side};
 use nalgebra::{Matrix3, Vector3};
+use std::f64::consts::PI;
 
 /// Below this excitation `(σ1 − σ2)/N` a knee has not flexed enough to
 /// show its axis.
@@ -29,6 +31,10 @@ pub const MIN_EXCITATION: f64 = 0.01;
 pub const CYCLE_FLEXION_DEG: f64 = 30.0;
 /// Cycles a knee needs: three sit-to-stands, or a few strides.
 pub const MIN_CYCLES: usize = 3;
+/// How much a joint's hinge fit `σ1/N` must fall 20° either side of its
+/// heading offset for the offset to count as observed (walking: about
+/// 0.004; sit-to-stands: 0.00004).
+pub const MIN_HEADING_CURVATURE: f64 = 5e-4;
 /// A declared pelvis axis further off than this is worth a warning.
 const WARN_DECLARED_OFF_DEG: f64 = 10.0;
 
@@ -60,6 +66,51 @@ pub struct WalkingFit {
     /// degrees; `None` when the declared axis points too near vertical to
     /// define one.
     pub declared_axis_error_deg: Option<f64>,
+    /// Every sensor's heading relative to the pelvis sensor's, and the
+    /// per-joint anchors, for heading correction while streaming.
+    pub heading: HeadingModel,
+}
+
+impl WalkingFit {
+    /// The fit as a clinician reads it, a line per figure.
+    pub fn lines(&self) -> Vec<String> {
+        let mut out = vec![format!(
+            "walking: N-pose {} frames, movement {} frames; declared pelvis axis {}",
+            self.npose_frames,
+            self.movement_frames,
+            match self.declared_axis_error_deg {
+                Some(d) => format!("{d:+.1}° off the knees' heading"),
+                None => "too near vertical to compare".into(),
+            }
+        )];
+        let offsets: Vec<String> = SEGMENTS
+            .iter()
+            .skip(1)
+            .map(|s| {
+                format!(
+                    "{} {:+.1}°",
+                    s.name(),
+                    wrap_pi(self.heading.sensor_heading_rad[s.index()]).to_degrees()
+                )
+            })
+            .collect();
+        out.push(format!(
+            "sensor headings relative to the pelvis sensor's: {}",
+            offsets.join(", ")
+        ));
+        for k in &self.knees {
+            out.push(format!(
+                "{} knee: hinge fit {:.4}, excitation {:.3}, {} cycles, axes agree within {:.1}°{}",
+                k.side.name(),
+                k.hinge_fit,
+                k.excitation,
+                k.cycles,
+                k.heading_agreement_deg,
+                if k.used { "" } else { " (not used)" }
+            ));
+        }
+        out
+    }
 }
 
 /// Calibrates on an N-pose (`options.npose_frames` frames) followed by
@@ -78,10 +129,22 @@ pub(super) fn walking(
             ),
         });
     }
+    if !(options.rate_hz.is_finite() && options.rate_hz > 0.0) {
+        return Err(CalibrationError::InvalidOption {
+            field: "rate_hz",
+            reason: format!("must be a positive frame rate, got {}", options.rate_hz),
+        });
+    }
     let (still, movement) = frames.split_at(npose);
     let mut window = still_means(still, options)?;
-    match knees_heading(&window, movement) {
-        Ok((heading, knees)) => {
+    match fit_movement(&window, movement) {
+        Ok(MovementFit {
+            heading,
+            knees,
+            sensor_heading,
+            warnings,
+        }) => {
+            window.warnings.extend(warnings);
             let declared_axis_error_deg = declared_heading(&window.means, options, &mut Vec::new())
                 .ok()
                 .map(|d| wrap(d - heading).to_degrees());
@@ -97,12 +160,33 @@ pub(super) fn walking(
                     k.side.name(), k.cycles, k.excitation
                 ));
             }
+            // Every sensor in the pelvis sensor's global frame, then the
+            // N-pose method's q_SB with the knees' heading.
+            for s in SEGMENTS {
+                window.means[s.index()] =
+                    elementary(Axis::Z, sensor_heading[s.index()]) * window.means[s.index()];
+            }
             let mut cal = calibration(options, window, heading, frames.len());
+            let settings = HeadingSettings::default();
+            let found = anchors(movement, options.rate_hz, &cal.sensor_to_segment, &settings);
+            let mut anchor = [(0.0, 1.0); 6];
+            for j in Joint::ALL {
+                match found[j.index()] {
+                    Some(a) => anchor[j.index()] = a,
+                    None => cal.warnings.push(format!(
+                        "the {j} did not move during the calibration: its heading is not tracked until it does"
+                    )),
+                }
+            }
             cal.walking = Some(WalkingFit {
                 knees,
                 npose_frames: npose,
                 movement_frames: movement.len(),
                 declared_axis_error_deg,
+                heading: HeadingModel {
+                    sensor_heading_rad: sensor_heading,
+                    anchor,
+                },
             });
             Ok(cal)
         }
@@ -124,18 +208,43 @@ pub(super) fn walking(
     }
 }
 
-/// `ψ0` from the knees that moved enough, with every knee's fit.
-fn knees_heading(
+/// What the movement gives: `ψ0`, the knees' fits, and every sensor's
+/// heading relative to the pelvis sensor's at calibration (`C`, radians).
+struct MovementFit {
+    heading: f64,
+    knees: [KneeFit; 2],
+    sensor_heading: [f64; 7],
+    warnings: Vec<String>,
+}
+
+/// Each knee's heading offset (thigh to shank sensor) and hinge axes from
+/// the movement, and `ψ0` from the four axes with the shanks turned into
+/// their thighs' frames. The offsets of the thighs to the pelvis and of
+/// the feet to the shanks are not taken from the calibration: from
+/// orientations alone the hip's is not observable, and the ankle's
+/// secondary motions bias its hinge fit by degrees; both joints are
+/// tracked from here on for drift ([`crate::kinematics::heading`]).
+fn fit_movement(
     window: &StillWindow,
     movement: &[SensorFrame],
-) -> Result<(f64, [KneeFit; 2]), CalibrationError> {
+) -> Result<MovementFit, CalibrationError> {
+    let mut sensor_heading = [0.0; 7];
     let mut h = Vector3::zeros();
+    let mut warnings = Vec::new();
     let knees = [Side::Left, Side::Right].map(|side| {
-        let (fit, axes) = knee_fit(window, movement, side);
+        let [thigh, shank, foot] = leg(side);
+        let knee = heading_offset(movement, thigh, shank).unwrap_or_else(|| {
+            warnings.push(format!(
+                "the movement does not show the {} knee's heading offset (walk, rather than only sit and stand, to correct it): its sensors' headings are trusted at calibration",
+                side.name()
+            ));
+            0.0
+        });
+        let (fit, axes) = knee_fit(window, movement, side, knee);
         if fit.used {
-            for a in axes {
-                h += a;
-            }
+            sensor_heading[shank.index()] = knee;
+            sensor_heading[foot.index()] = knee;
+            h += axes[0] + axes[1];
         }
         fit
     });
@@ -151,7 +260,76 @@ fn knees_heading(
         });
     }
     // Segment Z in G for heading ψ0 is q_z(ψ0)·(−e_y) = (sin ψ0, −cos ψ0, 0).
-    Ok((h.x.atan2(-h.y), knees))
+    Ok(MovementFit {
+        heading: h.x.atan2(-h.y),
+        knees,
+        sensor_heading,
+        warnings,
+    })
+}
+
+fn leg(side: Side) -> [Segment; 3] {
+    match side {
+        Side::Left => [Segment::LeftThigh, Segment::LeftShank, Segment::LeftFoot],
+        Side::Right => [Segment::RightThigh, Segment::RightShank, Segment::RightFoot],
+    }
+}
+
+/// The heading offset `δ` that brings the child sensor's global frame into
+/// the parent's (`q_z(δ) ⊗ q_GS,child`): the `δ` whose
+/// `S(δ) = Σ R_pᵀ q_z(δ) R_c = S0 + sin δ·S1 + (1 − cos δ)·S2` has the
+/// largest top singular value (the joint is most nearly one hinge), by a
+/// 1° grid and a golden-section search. `None` when the movement does not
+/// show it: the fit must fall by [`MIN_HEADING_CURVATURE`] 20° either side
+/// (planar movement such as sit-to-stands, all about one horizontal axis,
+/// leaves the offset unobservable), or the two never appear together.
+fn heading_offset(movement: &[SensorFrame], parent: Segment, child: Segment) -> Option<f64> {
+    let k = Matrix3::new(0.0, -1.0, 0.0, 1.0, 0.0, 0.0, 0.0, 0.0, 0.0);
+    let k2 = k * k;
+    let (mut s0, mut s1, mut s2) = (Matrix3::zeros(), Matrix3::zeros(), Matrix3::zeros());
+    let mut n = 0;
+    for f in movement {
+        let (Some(qp), Some(qc)) = (
+            f.orientations[parent.index()],
+            f.orientations[child.index()],
+        ) else {
+            continue;
+        };
+        let rp = qp.to_rotation_matrix().matrix().transpose();
+        let rc = *qc.to_rotation_matrix().matrix();
+        s0 += rp * rc;
+        s1 += rp * k * rc;
+        s2 += rp * k2 * rc;
+        n += 1;
+    }
+    if n == 0 {
+        return None;
+    }
+    let fit = |d: f64| {
+        (s0 + d.sin() * s1 + (1.0 - d.cos()) * s2)
+            .singular_values()
+            .max()
+            / n as f64
+    };
+    let best = (0..360)
+        .map(|i| (i as f64).to_radians() - PI)
+        .max_by(|a, b| fit(*a).total_cmp(&fit(*b)))
+        .unwrap_or(0.0);
+    // Golden section on [best − 1°, best + 1°].
+    let g = (5f64.sqrt() - 1.0) / 2.0;
+    let (mut lo, mut hi) = (best - 1f64.to_radians(), best + 1f64.to_radians());
+    for _ in 0..40 {
+        let (a, b) = (hi - g * (hi - lo), lo + g * (hi - lo));
+        if fit(a) > fit(b) {
+            hi = b;
+        } else {
+            lo = a;
+        }
+    }
+    let delta = 0.5 * (lo + hi);
+    let side = 20f64.to_radians();
+    let curvature = fit(delta) - 0.5 * (fit(delta - side) + fit(delta + side));
+    (curvature >= MIN_HEADING_CURVATURE).then(|| wrap_pi(delta))
 }
 
 /// One knee's hinge axes (SVD), sign, cycles, and its two axes at the
@@ -160,7 +338,10 @@ fn knee_fit(
     window: &StillWindow,
     movement: &[SensorFrame],
     side: Side,
+    delta: f64,
 ) -> (KneeFit, [Vector3<f64>; 2]) {
+    // The shank in the thigh sensor's global frame.
+    let turn = elementary(Axis::Z, delta);
     let (thigh, shank) = match side {
         Side::Left => (Segment::LeftThigh, Segment::LeftShank),
         Side::Right => (Segment::RightThigh, Segment::RightShank),
@@ -169,7 +350,7 @@ fn knee_fit(
         movement.iter().filter_map(move |f| {
             Some((
                 f.orientations[thigh.index()]?,
-                f.orientations[shank.index()]?,
+                turn * f.orientations[shank.index()]?,
             ))
         })
     };
@@ -202,7 +383,8 @@ fn knee_fit(
 
     // The sign: flexion is −θ, the twist about j_t of the knee's rotation
     // since the N-pose, in thigh sensor coordinates.
-    let rel_npose = window.means[thigh.index()].conjugate() * window.means[shank.index()];
+    let shank_npose = turn * window.means[shank.index()];
+    let rel_npose = window.means[thigh.index()].conjugate() * shank_npose;
     let twist = |qt: Quat, qs: Quat, j: &Vector3<f64>| {
         let d = (qt.conjugate() * qs) * rel_npose.conjugate();
         // q and −q are one rotation: take the one with w ≥ 0.
@@ -237,7 +419,7 @@ fn knee_fit(
     };
     let (Some(a_t), Some(a_s)) = (
         horizontal(&window.means[thigh.index()], &j_t),
-        horizontal(&window.means[shank.index()], &j_s),
+        horizontal(&shank_npose, &j_s),
     ) else {
         return (fit, [Vector3::zeros(); 2]);
     };
@@ -316,7 +498,7 @@ mod tests {
             let (frames, mounts) = ideal_hinges(heading, seed);
             let window = still_means(&frames[..100], &options()).unwrap();
             for side in [Side::Left, Side::Right] {
-                let (fit, _) = knee_fit(&window, &frames[100..], side);
+                let (fit, _) = knee_fit(&window, &frames[100..], side, 0.0);
                 assert!(fit.used && fit.cycles >= 3, "{fit:?}");
                 assert!((fit.hinge_fit - 1.0).abs() < 1e-9, "{fit:?}");
                 assert!(fit.heading_agreement_deg < 1e-6, "{fit:?}");
