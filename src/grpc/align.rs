@@ -10,7 +10,7 @@ use super::error::ServiceError;
 use super::inbound::{Batches, first_start};
 use super::lifecycle::{SHUTDOWN_MESSAGE, StreamGuard};
 use super::pb;
-use crate::kinematics::Solver;
+use crate::kinematics::StreamSolver;
 use crate::session::open::{known_patient, resolve_calibration};
 use crate::session::{Admission, FrameGate, RawFrame};
 use crate::storage::{Action, AuditEvent, Store, StoredCalibration};
@@ -90,7 +90,7 @@ fn answer(
     guard: StreamGuard,
     close: CloseAudit,
 ) -> AlignResponses {
-    let solver = Solver::new(&cal.calibration);
+    let mut solver = StreamSolver::new(&cal.calibration);
     let (tx, rx) = mpsc::channel(16);
     let stopped = svc.lifecycle.stopped();
     let mut batches = Batches::new(svc.config.max_batch_frames);
@@ -129,9 +129,10 @@ fn answer(
                     match gate.admit(&raw) {
                         Admission::Accept(frame) => {
                             counts.0 += 1;
+                            let frame = solver.corrected(raw.timestamp_us as f64 / 1e6, &frame);
                             out.frames.push(convert::aligned_frame(
                                 &raw,
-                                &solver.level_orientations(&frame),
+                                &solver.solver().level_orientations(&frame),
                             ))
                         }
                         Admission::Duplicate => {

@@ -442,3 +442,23 @@ pub fn audit_event(e: &crate::storage::AuditEvent) -> pb::AuditEvent {
         reason: e.reason.clone(),
     }
 }
+
+/// Every joint's heading correction on the wire.
+pub fn joint_headings(h: &[crate::kinematics::heading::JointHeading; 6]) -> Vec<pb::JointHeading> {
+    use crate::kinematics::heading::HeadingState;
+    crate::kinematics::Joint::ALL
+        .iter()
+        .zip(h)
+        .map(|(j, h)| pb::JointHeading {
+            joint: j.name(),
+            state: match h.state {
+                HeadingState::Startup => pb::HeadingState::Startup,
+                HeadingState::Tracking => pb::HeadingState::Tracking,
+                HeadingState::Frozen => pb::HeadingState::Frozen,
+            } as i32,
+            rating: h.rating,
+            offset_deg: h.offset_deg,
+            reanchors: h.reanchors,
+        })
+        .collect()
+}

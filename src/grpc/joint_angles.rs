@@ -181,6 +181,9 @@ fn answer(live: &mut Live, batch: &pb::FrameBatch, first: bool) -> pb::AngleBatc
             }),
         }
     }
+    if let Some(h) = live.heading_report() {
+        out.heading = convert::joint_headings(&h);
+    }
     out
 }
 

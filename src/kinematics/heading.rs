@@ -143,6 +143,12 @@ struct Track {
     out: JointHeading,
 }
 
+/// A sensor's turn rate is measured over this long, seconds.
+const PROBE_S: f64 = 0.25;
+/// Time stamps rounded to microseconds (as on the wire) must take the same
+/// decisions as exact ones: intervals this much short still count.
+const TIME_SLACK_S: f64 = 1e-3;
+
 /// A sensor's recent orientation, for its turn rate.
 #[derive(Clone, Copy, Debug)]
 struct Probe {
@@ -160,7 +166,7 @@ impl Probes {
         for (p, q) in self.0.iter_mut().zip(&frame.orientations) {
             let Some(q) = *q else { continue };
             match p {
-                Some(p) if t - p.t >= 0.25 || t < p.t => {
+                Some(p) if t - p.t >= PROBE_S - TIME_SLACK_S || t < p.t => {
                     p.rate = if t > p.t {
                         q.angle_to(&p.q).to_degrees() / (t - p.t)
                     } else {
@@ -234,6 +240,8 @@ pub struct HeadingTracker {
     correction: [Quat; 7],
     last_t: Option<f64>,
     next_update: f64,
+    /// When the joints were last reported, and their states then.
+    reported: Option<(f64, [HeadingState; 6], [u32; 6])>,
 }
 
 impl HeadingTracker {
@@ -263,12 +271,31 @@ impl HeadingTracker {
             correction: model.sensor_heading_rad.map(|c| elementary(Axis::Z, c)),
             last_t: None,
             next_update: f64::NEG_INFINITY,
+            reported: None,
         }
     }
 
     /// Every joint's state, in [`Joint::ALL`] order.
     pub fn joints(&self) -> [JointHeading; 6] {
         self.tracks.map(|t| t.out)
+    }
+
+    /// Every joint's state when it is news: the first time, when a state
+    /// or a re-anchor count changed, and otherwise once a second (of frame
+    /// time).
+    pub fn report(&mut self) -> Option<[JointHeading; 6]> {
+        let t = self.last_t?;
+        let joints = self.joints();
+        let states = joints.map(|j| j.state);
+        let anchors = joints.map(|j| j.reanchors);
+        let due = match self.reported {
+            None => true,
+            Some((at, s, a)) => s != states || a != anchors || t - at >= 1.0 || t < at,
+        };
+        due.then(|| {
+            self.reported = Some((t, states, anchors));
+            joints
+        })
     }
 
     /// The frame at time `t` (seconds) with every sensor's heading
@@ -308,7 +335,7 @@ impl HeadingTracker {
             track.w2 += (ws * ws + wc * wc - track.w2) * a_long;
             track.seen_s += dt;
         }
-        if t < self.next_update {
+        if t < self.next_update - TIME_SLACK_S {
             return;
         }
         self.next_update = t + st.update_s;

@@ -155,4 +155,10 @@ impl StreamSolver {
     pub fn heading(&self) -> Option<[JointHeading; 6]> {
         self.heading.as_ref().map(HeadingTracker::joints)
     }
+
+    /// The joints' heading corrections when they are news (see
+    /// [`HeadingTracker::report`]).
+    pub fn heading_report(&mut self) -> Option<[JointHeading; 6]> {
+        self.heading.as_mut()?.report()
+    }
 }

@@ -6,7 +6,7 @@
 use super::lease::{LiveSet, Registered, Renewer, renew_leases};
 use super::{FrameOutcome, RawFrame, SessionRecord, SessionStatus};
 use crate::kinematics::gait::SessionFigures;
-use crate::kinematics::{FrameAngles, Solver};
+use crate::kinematics::{FrameAngles, StreamSolver};
 use crate::storage::{
     Action, AuditEvent, CheckpointResult, CheckpointWriter, PendingCheckpoint, StorageError, Store,
     StoredFrame,
@@ -86,7 +86,7 @@ impl Sessions {
         &self,
         store: Store,
         record: SessionRecord,
-        solver: Solver,
+        solver: StreamSolver,
         span: Span,
         close_audit: Option<AuditEvent>,
     ) -> Live {
@@ -124,7 +124,7 @@ pub struct Live {
     shared: Sessions,
     store: Store,
     record: SessionRecord,
-    solver: Solver,
+    solver: StreamSolver,
     span: Span,
     close_audit: Option<AuditEvent>,
     /// Every accepted frame up to this seq is committed.
@@ -150,7 +150,7 @@ impl Live {
     /// One frame through the session's rules; an accepted one is kept
     /// for the next checkpoint.
     pub fn ingest(&mut self, raw: &RawFrame) -> Ingested {
-        match self.record.state.ingest(&self.solver, raw) {
+        match self.record.state.ingest(&mut self.solver, raw) {
             FrameOutcome::Angles(a, segments) => {
                 self.pending
                     .push(StoredFrame::new(raw.seq, raw.timestamp_us, a, &segments));
@@ -159,6 +159,12 @@ impl Live {
             FrameOutcome::Duplicate => Ingested::Duplicate,
             FrameOutcome::Rejected(reason) => Ingested::Rejected(reason),
         }
+    }
+
+    /// Every joint's heading correction when it is news: the first time,
+    /// on a change of state, else once a second (walking calibrations only).
+    pub fn heading_report(&mut self) -> Option<[crate::kinematics::heading::JointHeading; 6]> {
+        self.solver.heading_report()
     }
 
     /// Every accepted frame up to this seq is committed to the database.

@@ -4,7 +4,7 @@
 //! resolved before anything is written, so a refused open changes nothing.
 
 use super::{SessionRecord, SessionState, SessionStatus};
-use crate::kinematics::Solver;
+use crate::kinematics::StreamSolver;
 use crate::storage::{AuditEvent, StorageError, Store, StoredCalibration};
 use crate::sys::clock::now_us;
 
@@ -122,7 +122,7 @@ pub async fn open(
     store: &Store,
     req: &OpenRequest<'_>,
     audit: Option<&AuditEvent>,
-) -> Result<(SessionRecord, Solver), OpenError> {
+) -> Result<(SessionRecord, StreamSolver), OpenError> {
     known_patient(store, req.patient_id).await?;
     if req.label.chars().count() > MAX_LABEL_CHARS {
         return Err(OpenError::Invalid {
@@ -149,7 +149,7 @@ async fn create(
     store: &Store,
     req: &OpenRequest<'_>,
     audit: Option<&AuditEvent>,
-) -> Result<(SessionRecord, Solver), OpenError> {
+) -> Result<(SessionRecord, StreamSolver), OpenError> {
     let cal = resolve_calibration(store, req.patient_id, req.calibration_id).await?;
     let record = SessionRecord {
         session_id: uuid::Uuid::new_v4().to_string(),
@@ -165,7 +165,7 @@ async fn create(
     store
         .create_session(&record, row_of(audit, &record).as_ref())
         .await?;
-    Ok((record, Solver::new(&cal.calibration)))
+    Ok((record, StreamSolver::new(&cal.calibration)))
 }
 
 async fn resume(
@@ -173,7 +173,7 @@ async fn resume(
     req: &OpenRequest<'_>,
     session_id: &str,
     audit: Option<&AuditEvent>,
-) -> Result<(SessionRecord, Solver), OpenError> {
+) -> Result<(SessionRecord, StreamSolver), OpenError> {
     let mut record = store
         .get_session(session_id)
         .await?
@@ -216,7 +216,7 @@ async fn resume(
     record.status = SessionStatus::Open;
     record.ended_at_us = None;
     record.lease_expires_us = now_us() + store.lease().duration.as_micros() as i64;
-    Ok((record, Solver::new(&cal.calibration)))
+    Ok((record, StreamSolver::new(&cal.calibration)))
 }
 
 #[cfg(test)]

@@ -4,7 +4,7 @@
 
 use crate::kinematics::rotation::unit_quaternion;
 use crate::kinematics::stats::AngleStats;
-use crate::kinematics::{FrameAngles, SEGMENTS, SensorFrame, Solver};
+use crate::kinematics::{FrameAngles, SEGMENTS, SensorFrame, StreamSolver};
 
 /// A frame as it arrives: sequence number, time stamp and, per segment in
 /// [`SEGMENTS`] order, the four components of `q_GS` (`None`: no sensor).
@@ -132,10 +132,10 @@ pub enum FrameOutcome {
 }
 
 impl SessionState {
-    pub fn ingest(&mut self, solver: &Solver, raw: &RawFrame) -> FrameOutcome {
+    pub fn ingest(&mut self, solver: &mut StreamSolver, raw: &RawFrame) -> FrameOutcome {
         match self.gate.admit(raw) {
             Admission::Accept(frame) => {
-                let (segments, angles) = solver.solve(&frame);
+                let (segments, angles) = solver.solve(raw.timestamp_us as f64 / 1e6, &frame);
                 self.accepted += 1;
                 self.stats.push(&angles);
                 let t = raw.timestamp_us;

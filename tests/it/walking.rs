@@ -3,8 +3,11 @@
 //! case also runs the static N-pose method on the same recording, which
 //! must stay bad there (or the test does not bite).
 
+use crate::app::*;
+use crate::both_backends;
 use crate::support::worst_rmse;
 use gaitq::analysis::{Window, solve_recording, walking_window};
+use gaitq::grpc::{pb, requests};
 use gaitq::kinematics::CalibrationOptions;
 use gaitq::sim::{Motion, SimOptions, simulate};
 
@@ -114,3 +117,137 @@ fn without_any_disturbance_the_walking_calibration_is_within_a_degree() {
     .unwrap();
     assert!(worst_rmse(&sim.truth, &fixed) < 1e-9);
 }
+
+/// A walking calibration and a ten-minute session with drifting, stepping
+/// magnetometers through the service give the offline pipeline's angles
+/// (the wire carries f32 quaternions: within 1e-3°), and the batches
+/// carry the joints' heading states.
+async fn a_walking_session_through_the_service_equals_offline(b: Backend) {
+    let Some(app) = spawn_app(b).await else {
+        return;
+    };
+    let sim = simulate(&SimOptions {
+        duration_s: 600.0,
+        noise_deg: NOISE_PER_AXIS_DEG,
+        mag_drift_deg_per_min: 0.5,
+        mag_step: Some((20.0, 300.0)),
+        turn_round_every_s: 60.0,
+        seed: 3,
+        ..SimOptions::default()
+    });
+    let rec = &sim.recording;
+    let (window, options) = walking_window(rec, NPOSE_S, WALK_S, &CalibrationOptions::default());
+    // The wire carries f32 quaternions and microsecond time stamps:
+    // offline on the same rounded inputs.
+    let mut rounded = rec.clone();
+    for t in &mut rounded.times {
+        *t = (*t * 1e6).round() / 1e6;
+    }
+    for f in &mut rounded.frames {
+        for q in f.orientations.iter_mut().flatten() {
+            let c = [q.w, q.i, q.j, q.k].map(|v| f64::from(v as f32));
+            *q = gaitq::kinematics::rotation::unit_quaternion(c[0], c[1], c[2], c[3]).unwrap();
+        }
+    }
+    let (offline_cal, offline) = solve_recording(&rounded, window, &options).unwrap();
+    // And the full-precision offline result, as `gaitq angles` gives it.
+    let (_, full) = solve_recording(rec, window, &options).unwrap();
+
+    let start = pb::CalibrationStart {
+        method: pb::CalibrationMethod::Walking as i32,
+        npose_seconds: NPOSE_S,
+        ..requests::calibration_start("p-walk", "+z")
+    };
+    let frames = imu_frames(rec, window.frames(rec));
+    let cal = app
+        .client
+        .clone()
+        .calibrate(tokio_stream::iter(requests::calibrate_requests(
+            start, &frames, 100,
+        )))
+        .await
+        .expect("walking calibration")
+        .into_inner()
+        .calibration
+        .unwrap();
+    assert_eq!(cal.method, pb::CalibrationMethod::Walking as i32);
+    let fit = cal.walking.as_ref().expect("the walking fit");
+    assert_eq!(fit.knees.len(), 2);
+    assert!(
+        fit.knees.iter().all(|k| k.used && k.hinge_fit > 0.99),
+        "{fit:?}"
+    );
+    assert_eq!(
+        fit.npose_frames as usize,
+        offline_cal.walking.as_ref().unwrap().npose_frames
+    );
+    assert!((cal.heading_deg - offline_cal.heading_rad.to_degrees()).abs() < 1e-3);
+
+    let mut reqs = vec![session_start("p-walk")];
+    reqs.extend(
+        imu_frames(rec, 0..rec.len())
+            .chunks(200)
+            .map(|c| frames_request(c.to_vec())),
+    );
+    let mut stream = app
+        .client
+        .clone()
+        .compute_joint_angles(tokio_stream::iter(reqs))
+        .await
+        .unwrap()
+        .into_inner();
+    let (mut n, mut reported, mut tracking) = (0usize, 0usize, false);
+    let (mut worst, mut worst_full) = (0f64, 0f64);
+    while let Some(msg) = tokio_stream::StreamExt::next(&mut stream).await {
+        let Some(pb::joint_angles_response::Msg::Angles(batch)) = msg.unwrap().msg else {
+            continue;
+        };
+        if !batch.heading.is_empty() {
+            assert_eq!(batch.heading.len(), 6);
+            reported += 1;
+            tracking |= batch
+                .heading
+                .iter()
+                .all(|h| h.state == pb::HeadingState::Tracking as i32);
+        }
+        for f in &batch.frames {
+            let (want, want_full) = (&offline.frames[n], &full.frames[n]);
+            for (j, a) in [
+                &f.left_hip,
+                &f.right_hip,
+                &f.left_knee,
+                &f.right_knee,
+                &f.left_ankle,
+                &f.right_ankle,
+            ]
+            .iter()
+            .enumerate()
+            {
+                let a = a.as_ref().unwrap();
+                let (w, wf) = (want.joints[j].unwrap(), want_full.joints[j].unwrap());
+                for (k, x) in [a.flexion, a.adduction, a.internal_rotation]
+                    .iter()
+                    .enumerate()
+                {
+                    worst = worst.max((x - w[k]).abs());
+                    worst_full = worst_full.max((x - wf[k]).abs());
+                }
+            }
+            n += 1;
+        }
+    }
+    assert_eq!(n, rec.len());
+    assert!(
+        worst < 1e-6,
+        "the service differs from offline on its inputs by {worst}°"
+    );
+    assert!(
+        worst_full < 1e-3,
+        "the service differs from full-precision offline by {worst_full}°"
+    );
+    assert!(reported >= 100, "heading states in {reported} batches");
+    assert!(tracking, "every joint tracking at some point");
+    app.finish().await;
+}
+
+both_backends!(a_walking_session_through_the_service_equals_offline);
