@@ -51,8 +51,11 @@ pub struct SimulateArgs {
     #[arg(long, default_value_t = 0.0)]
     pub mag_drift_deg_per_min: f64,
     /// A sudden heading step of the right shank's sensor: DEG,AT_S (degrees, at seconds).
-    #[arg(long, value_parser = parse_step, allow_hyphen_values = true)]
+    #[arg(long, value_name = "DEG,AT_S", value_parser = parse_pair, allow_hyphen_values = true)]
     pub mag_step_deg: Option<(f64, f64)>,
+    /// Stand still (the N-pose) from AT_S for LEN_S seconds: AT_S,LEN_S.
+    #[arg(long, value_name = "AT_S,LEN_S", value_parser = parse_pair)]
+    pub stand_still: Option<(f64, f64)>,
     /// The random number generator's seed (not the paper).
     #[arg(long, default_value_t = 1)]
     pub seed: u64,
@@ -91,6 +94,7 @@ pub fn simulate(a: SimulateArgs) -> Result<()> {
         mag_offset_deg: a.mag_offset_deg,
         mag_drift_deg_per_min: a.mag_drift_deg_per_min,
         mag_step: a.mag_step_deg,
+        stand_still: a.stand_still,
         seed: a.seed,
     });
     write_file(&a.output, |w| recording_csv::write(w, &sim.recording))?;
@@ -105,13 +109,14 @@ pub fn simulate(a: SimulateArgs) -> Result<()> {
     Ok(())
 }
 
-/// `DEG,AT_S`: a heading step of DEG degrees at AT_S seconds.
-fn parse_step(s: &str) -> Result<(f64, f64), String> {
-    let bad = || format!("`{s}` is not DEG,AT_S (for example 20,300)");
+/// Two numbers, `A,B` (a step's degrees and time; a pause's start and length).
+fn parse_pair(s: &str) -> Result<(f64, f64), String> {
+    let bad = || format!("`{s}` is not two numbers A,B (for example 20,300)");
     let (deg, at) = s.split_once(',').ok_or_else(bad)?;
     let deg: f64 = deg.trim().parse().map_err(|_| bad())?;
     let at: f64 = at.trim().parse().map_err(|_| bad())?;
     if !(deg.is_finite() && at.is_finite() && at >= 0.0) {
+        // The second number is a time or a length: never negative.
         return Err(bad());
     }
     Ok((deg, at))

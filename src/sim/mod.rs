@@ -56,6 +56,10 @@ pub struct SimOptions {
     /// A sudden heading step of the right shank's sensor (a magnet near
     /// it): degrees, and when, seconds.
     pub mag_step: Option<(f64, f64)>,
+    /// The subject stops and stands still (the N-pose) from this time for
+    /// this long, seconds, easing out of and back into the motion over a
+    /// second each.
+    pub stand_still: Option<(f64, f64)>,
     pub seed: u64,
 }
 
@@ -76,6 +80,7 @@ impl Default for SimOptions {
             mag_offset_deg: 0.0,
             mag_drift_deg_per_min: 0.0,
             mag_step: None,
+            stand_still: None,
             seed: 1,
         }
     }
@@ -136,8 +141,18 @@ pub fn simulate(opt: &SimOptions) -> Simulation {
     let mut truth = AngleSeries::default();
     for i in 0..n {
         let t = i as f64 / opt.rate_hz;
-        let pose = opt.motion.pose_of(t, opt.npose_s, opt.lopsided);
-        let since = (t - opt.npose_s).max(0.0);
+        // Time in the motion: it stops while the subject stands still.
+        let (tm, still_weight) = match opt.stand_still {
+            Some((at, len)) if t > at => {
+                let resumed = (t - at - len).max(0.0);
+                let w = (1.0 - smooth((t - at).min(1.0))) + smooth(resumed.min(1.0));
+                (at + resumed, w.clamp(0.0, 1.0))
+            }
+            _ => (t, 1.0),
+        };
+        let mut pose = opt.motion.pose_of(tm, opt.npose_s, opt.lopsided);
+        pose.scale(still_weight);
+        let since = (tm - opt.npose_s).max(0.0);
         let heading = (opt.heading_deg
             + opt.turn_deg_per_s * since
             + turned_round(since, opt.turn_round_every_s))
@@ -172,6 +187,10 @@ pub fn simulate(opt: &SimOptions) -> Simulation {
         truth,
         mounts,
     }
+}
+
+fn smooth(x: f64) -> f64 {
+    x * x * (3.0 - 2.0 * x)
 }
 
 /// How far (degrees) a subject who turns round every `every` seconds has

@@ -96,7 +96,8 @@ pub struct Pose {
 }
 
 impl Pose {
-    fn scale(&mut self, w: f64) {
+    /// Every angle times `w` (0: the N-pose).
+    pub fn scale(&mut self, w: f64) {
         for v in self
             .pelvis
             .iter_mut()

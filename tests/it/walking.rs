@@ -251,3 +251,101 @@ async fn a_walking_session_through_the_service_equals_offline(b: Backend) {
 }
 
 both_backends!(a_walking_session_through_the_service_equals_offline);
+
+/// Ten minutes of gait with a turn round every minute, 1° noise.
+fn ten_minutes(opt: SimOptions) -> SimOptions {
+    SimOptions {
+        duration_s: 600.0,
+        noise_deg: NOISE_PER_AXIS_DEG,
+        turn_round_every_s: 60.0,
+        ..opt
+    }
+}
+
+/// The truth and the walking method's angles.
+fn walked(opt: &SimOptions) -> (gaitq::model::AngleSeries, gaitq::model::AngleSeries) {
+    let sim = simulate(opt);
+    let (window, options) = walking_window(
+        &sim.recording,
+        NPOSE_S,
+        WALK_S,
+        &CalibrationOptions::default(),
+    );
+    let (_, angles) = solve_recording(&sim.recording, window, &options).unwrap();
+    (sim.truth, angles)
+}
+
+/// The worst RMSE over the 18 angles in each one-second window.
+fn one_second_rmse(truth: &gaitq::model::AngleSeries, got: &gaitq::model::AngleSeries) -> Vec<f64> {
+    let per = 60;
+    (0..truth.len() / per)
+        .map(|w| {
+            let r = w * per..(w + 1) * per;
+            let slice = |s: &gaitq::model::AngleSeries| gaitq::model::AngleSeries {
+                times: s.times[r.clone()].to_vec(),
+                frames: s.frames[r.clone()].to_vec(),
+            };
+            worst_rmse(&slice(truth), &slice(got))
+        })
+        .collect()
+}
+
+#[test]
+fn heading_drift_is_tracked_over_ten_minutes_of_gait_with_turns() {
+    for seed in [1, 2] {
+        let opt = ten_minutes(SimOptions {
+            mag_drift_deg_per_min: 0.5,
+            seed,
+            ..SimOptions::default()
+        });
+        let (fixed, walking) = both_methods(&opt);
+        eprintln!("drift ±0.5°/min seed {seed}: static {fixed:.2}°, walking {walking:.2}°");
+        assert!(
+            fixed >= 2.0,
+            "the static method must suffer here: {fixed:.2}°"
+        );
+        assert!(walking <= 1.5, "walking {walking:.2}°");
+    }
+}
+
+#[test]
+fn a_heading_step_of_one_sensor_is_re_anchored() {
+    let (truth, got) = walked(&ten_minutes(SimOptions {
+        mag_step: Some((20.0, 300.0)),
+        ..SimOptions::default()
+    }));
+    let whole = worst_rmse(&truth, &got);
+    let windows = one_second_rmse(&truth, &got);
+    let worst_before = windows[..300].iter().cloned().fold(0.0, f64::max);
+    let recovered = windows[300..]
+        .iter()
+        .rposition(|&r| r >= 3.0)
+        .map_or(0, |i| i + 1);
+    eprintln!(
+        "20° step at 5 min: whole run {whole:.2}°, 1-s RMSE before {worst_before:.2}°, under 3° again {recovered} s after"
+    );
+    assert!(whole <= 2.0, "whole run {whole:.2}°");
+    assert!(
+        recovered <= 15,
+        "1-s RMSE back under 3° only after {recovered} s"
+    );
+}
+
+#[test]
+fn a_minute_of_standing_still_changes_nothing() {
+    // Lopsided: the joints' mean rotations in gait differ from standing, so
+    // a tracker that learnt from standing would go wrong.
+    let base = ten_minutes(SimOptions {
+        mag_drift_deg_per_min: 0.5,
+        lopsided: true,
+        ..SimOptions::default()
+    });
+    let (t0, g0) = walked(&base);
+    let (t1, g1) = walked(&SimOptions {
+        stand_still: Some((240.0, 60.0)),
+        ..base
+    });
+    let (without, with) = (worst_rmse(&t0, &g0), worst_rmse(&t1, &g1));
+    eprintln!("60 s standing still: {with:.2}° (without {without:.2}°)");
+    assert!(with <= without + 0.05, "{with:.2}° against {without:.2}°");
+}
