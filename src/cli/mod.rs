@@ -17,6 +17,7 @@ mod report;
 mod serve;
 mod simulate;
 mod validate;
+mod validate_walking;
 
 use clap::{Parser, Subcommand};
 use std::process::ExitCode;

@@ -16,6 +16,9 @@ pub enum ValidateCommand {
     Goniometer(GoniometerArgs),
     /// RMSE of every angle on simulated gait and sit-to-stand.
     Synthetic(SyntheticArgs),
+    /// The static and the walking calibration side by side, on a crooked
+    /// pelvis sensor and misleading magnetometers.
+    Walking(super::validate_walking::WalkingArgs),
 }
 
 #[derive(Debug, Args)]
@@ -65,6 +68,7 @@ pub fn validate(cmd: ValidateCommand) -> Result<()> {
             print!("{}", synthetic_table(&a)?);
             Ok(())
         }
+        ValidateCommand::Walking(a) => super::validate_walking::walking(&a),
     }
 }
 

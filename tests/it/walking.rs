@@ -349,3 +349,38 @@ fn a_minute_of_standing_still_changes_nothing() {
     eprintln!("60 s standing still: {with:.2}° (without {without:.2}°)");
     assert!(with <= without + 0.05, "{with:.2}° against {without:.2}°");
 }
+
+/// The real Xsens MTw walking trial: the walking calibration keeps the
+/// sagittal angles of the static method (whose declared `+z` it finds
+/// 12.9° off the knees' heading) and reports its fit.
+#[test]
+fn the_real_xsens_trial_keeps_its_sagittal_angles_with_the_walking_calibration() {
+    let rec = gaitq::formats::import(&crate::support::data("xsens-mtw-walking"))
+        .unwrap()
+        .0;
+    let options = CalibrationOptions::default();
+    let (_, fixed) = solve_recording(&rec, Window::FirstSeconds(1.0), &options).unwrap();
+    let (window, walking) = walking_window(&rec, 1.0, 30.0, &options);
+    let (cal, walked) = solve_recording(&rec, window, &walking).unwrap();
+    let fit = cal.walking.expect("a walking fit");
+    assert!(
+        fit.knees
+            .iter()
+            .all(|k| k.used && k.cycles >= 10 && k.hinge_fit > 0.98),
+        "{fit:?}"
+    );
+    let off = fit.declared_axis_error_deg.unwrap();
+    assert!(
+        (-16.0..=-10.0).contains(&off),
+        "the declared axis is {off:.1}° off"
+    );
+    let cmp = gaitq::analysis::compare(&fixed, &walked, 10);
+    for c in cmp
+        .iter()
+        .filter(|c| c.column.ends_with("_flexion") && !c.column.contains("ankle"))
+    {
+        let cmc = c.cmc.unwrap();
+        eprintln!("{}: CMC {cmc:.3}, RMSE {:.2}°", c.column, c.rmse);
+        assert!(cmc >= 0.98, "{}: CMC {cmc:.3}", c.column);
+    }
+}

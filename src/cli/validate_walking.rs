@@ -1,0 +1,196 @@
+//! `gaitq validate walking`: the static N-pose method and the walking
+//! calibration side by side on the scenarios of a crooked pelvis sensor
+//! and misleading magnetometers, against the simulator's truth.
+
+use anyhow::Result;
+use clap::Args;
+use gaitq::analysis::{Window, solve_recording, walking_window};
+use gaitq::kinematics::CalibrationOptions;
+use gaitq::kinematics::metrics::rmse;
+use gaitq::kinematics::{AngleKind, Joint};
+use gaitq::model::AngleSeries;
+use gaitq::sim::{Motion, SimOptions, simulate};
+use std::fmt::Write as _;
+
+#[derive(Debug, Args)]
+pub struct WalkingArgs {
+    /// Noise per sensor: the RMS angle of each sample's error rotation, degrees.
+    #[arg(long, default_value_t = 1.0)]
+    pub noise_deg: f64,
+    /// Random seeds per scenario (mounts, noise, heading errors).
+    #[arg(long, default_value_t = 5)]
+    pub seeds: u64,
+}
+
+const NPOSE_S: f64 = 2.0;
+const WALK_S: f64 = 20.0;
+
+/// One row of the table: a name and the recordings that make it.
+struct Scenario {
+    name: &'static str,
+    cases: Vec<SimOptions>,
+}
+
+fn scenarios(noise_per_axis: f64, seeds: u64) -> Vec<Scenario> {
+    let base = SimOptions {
+        noise_deg: noise_per_axis,
+        npose_s: NPOSE_S,
+        ..SimOptions::default()
+    };
+    let short = |lopsided: bool| -> Vec<SimOptions> {
+        let mut v = Vec::new();
+        for motion in [Motion::Gait, Motion::SitToStand] {
+            for error in [20.0, 45.0, 90.0, 180.0] {
+                for seed in 1..=seeds {
+                    v.push(SimOptions {
+                        motion,
+                        duration_s: NPOSE_S + WALK_S,
+                        forward_axis_error_deg: error,
+                        lopsided,
+                        seed,
+                        ..base.clone()
+                    });
+                }
+            }
+        }
+        v
+    };
+    let long = |opt: SimOptions| -> Vec<SimOptions> {
+        (1..=seeds)
+            .map(|seed| SimOptions {
+                duration_s: 600.0,
+                turn_round_every_s: 60.0,
+                seed,
+                ..opt.clone()
+            })
+            .collect()
+    };
+    let disturbed = SimOptions {
+        mag_offset_deg: 10.0,
+        mag_drift_deg_per_min: 0.5,
+        ..base.clone()
+    };
+    vec![
+        Scenario {
+            name: "pelvis axis 20–180° off, gait and sit-to-stand",
+            cases: short(false),
+        },
+        Scenario {
+            name: "the same, lopsided",
+            cases: short(true),
+        },
+        Scenario {
+            name: "drift ±0.5°/min per sensor, 10 min with turns",
+            cases: long(SimOptions {
+                mag_drift_deg_per_min: 0.5,
+                ..base.clone()
+            }),
+        },
+        Scenario {
+            name: "offsets ±10° + drift ±0.5°/min, 10 min with turns",
+            cases: long(disturbed.clone()),
+        },
+        Scenario {
+            name: "the same + pelvis axis 20° off + lopsided",
+            cases: long(SimOptions {
+                forward_axis_error_deg: 20.0,
+                lopsided: true,
+                ..disturbed
+            }),
+        },
+        Scenario {
+            name: "6-D fusion: offsets ±180°, drift ±0.5°/min, 10 min",
+            cases: long(SimOptions {
+                mag_offset_deg: 180.0,
+                mag_drift_deg_per_min: 0.5,
+                ..base.clone()
+            }),
+        },
+        Scenario {
+            name: "a 20° heading step of one sensor at 5 min",
+            cases: long(SimOptions {
+                mag_step: Some((20.0, 300.0)),
+                ..base.clone()
+            }),
+        },
+        Scenario {
+            name: "60 s standing still at 4 min (drift, lopsided)",
+            cases: long(SimOptions {
+                stand_still: Some((240.0, 60.0)),
+                mag_drift_deg_per_min: 0.5,
+                lopsided: true,
+                ..base.clone()
+            }),
+        },
+        Scenario {
+            name: "no disturbance",
+            cases: (1..=seeds)
+                .flat_map(|seed| {
+                    [Motion::Gait, Motion::SitToStand].map(|motion| SimOptions {
+                        motion,
+                        duration_s: NPOSE_S + WALK_S,
+                        seed,
+                        ..base.clone()
+                    })
+                })
+                .collect(),
+        },
+    ]
+}
+
+/// The worst RMSE over the 18 angles.
+fn worst_rmse(truth: &AngleSeries, got: &AngleSeries) -> Result<f64> {
+    let mut worst: f64 = 0.0;
+    for j in Joint::ALL {
+        for k in AngleKind::ALL {
+            let pick = |s: &AngleSeries| -> Vec<f64> {
+                s.frames
+                    .iter()
+                    .map(|f| f.get(j).map_or(f64::NAN, |a| a[k.index()]))
+                    .collect()
+            };
+            worst = worst.max(rmse(&pick(truth), &pick(got))?);
+        }
+    }
+    Ok(worst)
+}
+
+pub fn walking(a: &WalkingArgs) -> Result<()> {
+    // The simulator's noise is per axis; RMS angle = √3 × per axis.
+    let per_axis = a.noise_deg / 3f64.sqrt();
+    let mut s = String::new();
+    let _ = writeln!(
+        s,
+        "worst RMSE over the 18 angles (degrees) against the simulator's truth: 60 Hz, random mounts, {}° RMS noise per sensor, {} seeds; walking calibration on {NPOSE_S} s N-pose + {WALK_S} s movement",
+        a.noise_deg, a.seeds
+    );
+    let _ = writeln!(
+        s,
+        "  {:<52} {:>7} {:>14} {:>14}",
+        "scenario", "cases", "static", "walking"
+    );
+    let options = CalibrationOptions::default();
+    for sc in scenarios(per_axis, a.seeds) {
+        let (mut fixed, mut walked) = ((f64::INFINITY, 0f64), (f64::INFINITY, 0f64));
+        for opt in &sc.cases {
+            let sim = simulate(opt);
+            let (_, f) = solve_recording(&sim.recording, Window::FirstSeconds(NPOSE_S), &options)?;
+            let (window, walking) = walking_window(&sim.recording, NPOSE_S, WALK_S, &options);
+            let (_, w) = solve_recording(&sim.recording, window, &walking)?;
+            let (f, w) = (worst_rmse(&sim.truth, &f)?, worst_rmse(&sim.truth, &w)?);
+            fixed = (fixed.0.min(f), fixed.1.max(f));
+            walked = (walked.0.min(w), walked.1.max(w));
+        }
+        let range = |(lo, hi): (f64, f64)| format!("{lo:.2}–{hi:.2}");
+        let _ = writeln!(
+            s,
+            "  {:<52} {:>7} {:>14} {:>14}",
+            sc.name,
+            sc.cases.len(),
+            range(fixed),
+            range(walked)
+        );
+    }
+    print!("{s}");
+    Ok(())
+}
