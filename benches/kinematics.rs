@@ -48,3 +48,28 @@ fn batch_1m(bencher: Bencher) {
         black_box(out.len())
     });
 }
+
+/// A walking calibration's stream: heading correction, then the solve, one
+/// frame at a time at 60 Hz frame times (the per-frame cost of tracking is
+/// this minus `per_frame`).
+#[divan::bench]
+fn per_frame_with_heading_correction(bencher: Bencher) {
+    let sim = simulate(&SimOptions {
+        duration_s: 60.0,
+        noise_deg: 0.5,
+        mag_drift_deg_per_min: 0.5,
+        ..SimOptions::default()
+    });
+    let rec = sim.recording;
+    let (window, options) =
+        gaitq::analysis::walking_window(&rec, 2.0, 20.0, &CalibrationOptions::default());
+    let cal = Calibration::compute(&rec.frames[window.frames(&rec)], &options).unwrap();
+    let mut solver = gaitq::kinematics::StreamSolver::new(&cal);
+    let mut i = 0usize;
+    bencher.counter(ItemsCount::new(1usize)).bench_local(|| {
+        i += 1;
+        let k = i % rec.len();
+        // Time runs on past the recording, as a stream's would.
+        solver.solve(i as f64 / 60.0, black_box(&rec.frames[k])).1
+    });
+}
