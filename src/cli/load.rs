@@ -36,6 +36,10 @@ pub struct LoadArgs {
     /// Patient id prefix.
     #[arg(long, default_value = "load")]
     pub patient_prefix: String,
+    /// Calibrate every patient by walking (N-pose and 20 s of gait), so that
+    /// every stream also corrects headings.
+    #[arg(long)]
+    pub walking: bool,
     /// Also write the latency second by second (by send time) to this CSV:
     /// `second,messages,p50_ms,p99_ms,max_ms`.
     #[arg(long)]
@@ -96,6 +100,7 @@ async fn run(args: LoadArgs) -> Result<()> {
         connections: args.connections,
         patient_prefix: args.patient_prefix.clone(),
         credentials: args.client.credentials()?,
+        walking: args.walking,
     };
     let t = Instant::now();
     let prepared = prepare(plan)

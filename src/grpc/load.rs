@@ -32,6 +32,8 @@ pub struct LoadPlan {
     pub connections: usize,
     pub patient_prefix: String,
     pub credentials: Credentials,
+    /// Calibrate by walking (so that every stream corrects headings).
+    pub walking: bool,
 }
 
 #[derive(Debug, thiserror::Error)]
@@ -101,17 +103,19 @@ pub struct Prepared {
     motion: Arc<Vec<pb::ImuFrame>>,
 }
 
-/// The simulated gait every stream sends: the N-pose, then walking.
-fn wire_frames() -> (Vec<pb::ImuFrame>, Vec<pb::ImuFrame>) {
+/// The simulated gait every stream sends: the calibration's frames (the
+/// 2-s N-pose, and for walking 20 s of gait after it), and the motion
+/// after the N-pose.
+fn wire_frames(walking: bool) -> (Vec<pb::ImuFrame>, Vec<pb::ImuFrame>) {
     let sim = simulate(&SimOptions {
-        duration_s: 12.0,
+        duration_s: if walking { 32.0 } else { 12.0 },
         noise_deg: 0.5,
         turn_deg_per_s: 10.0,
         ..SimOptions::default()
     });
-    let mut frames = requests::recording_frames(&sim.recording, 0..sim.recording.len());
-    let motion = frames.split_off(120);
-    (frames, motion)
+    let frames = requests::recording_frames(&sim.recording, 0..sim.recording.len());
+    let calibration = frames[..if walking { 22 * 60 } else { 120 }].to_vec();
+    (calibration, frames[120..].to_vec())
 }
 
 fn lock<T>(m: &Mutex<T>) -> std::sync::MutexGuard<'_, T> {
@@ -139,7 +143,7 @@ pub async fn prepare(plan: LoadPlan) -> Result<Prepared, LoadError> {
             .map_err(connect_error)?;
         channels.push(ch);
     }
-    let (npose, motion) = wire_frames();
+    let (npose, motion) = wire_frames(plan.walking);
     let npose = Arc::new(npose);
     let token =
         bearer(&plan.credentials).map_err(|e| tonic::Status::invalid_argument(e.to_string()))?;
@@ -147,10 +151,13 @@ pub async fn prepare(plan: LoadPlan) -> Result<Prepared, LoadError> {
     for i in 0..plan.streams {
         let mut client =
             GaitServiceClient::with_interceptor(channels[i % connections].clone(), token.clone());
-        let start = requests::calibration_start(&format!("{}-{i}", plan.patient_prefix), "");
+        let mut start = requests::calibration_start(&format!("{}-{i}", plan.patient_prefix), "");
+        if plan.walking {
+            start.method = pb::CalibrationMethod::Walking as i32;
+        }
         let npose = npose.clone();
         cals.spawn(async move {
-            let reqs = requests::calibrate_requests(start, &npose, npose.len());
+            let reqs = requests::calibrate_requests(start, &npose, 500);
             client.calibrate(tokio_stream::iter(reqs)).await.map(|_| ())
         });
     }
