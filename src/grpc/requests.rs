@@ -20,10 +20,33 @@ pub fn calibration_start(patient_id: &str, pelvis_forward_axis: &str) -> pb::Cal
     }
 }
 
+/// How a client asks to calibrate.
+#[derive(Clone, Debug, PartialEq)]
+pub struct CalibrationRequest {
+    pub method: crate::kinematics::CalibrationMethod,
+    /// The declared pelvis forward axis (`+z`, `-x`, … or `x,y,z`).
+    pub pelvis_forward_axis: String,
+    /// Walking: the N-pose at the start of the frames, seconds.
+    pub npose_seconds: f64,
+    /// Walking: use the N-pose method when the movement cannot calibrate.
+    pub fallback_to_static: bool,
+}
+
+impl Default for CalibrationRequest {
+    fn default() -> Self {
+        CalibrationRequest {
+            method: Default::default(),
+            pelvis_forward_axis: "+z".into(),
+            npose_seconds: 2.0,
+            fallback_to_static: false,
+        }
+    }
+}
+
 /// The calibration start a client's request asks for.
 pub fn calibration_start_for(
     patient_id: &str,
-    request: &super::client::CalibrationRequest,
+    request: &CalibrationRequest,
 ) -> pb::CalibrationStart {
     use crate::kinematics::CalibrationMethod;
     let method = match request.method {

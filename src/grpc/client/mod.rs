@@ -7,6 +7,7 @@
 mod reads;
 mod views;
 
+pub use super::requests::CalibrationRequest;
 pub use reads::{fetch_calibration, fetch_session, fetch_session_angles, health, stored_session};
 pub use views::{
     AngleRange, CalibrationInfo, GaitInfo, Rejected, SessionInfo, SideGaitInfo, status_name,
@@ -77,29 +78,6 @@ pub struct ReplayOptions {
     /// How to calibrate on them.
     pub calibration: CalibrationRequest,
     pub max_retries: u32,
-}
-
-/// How a client asks to calibrate.
-#[derive(Clone, Debug, PartialEq)]
-pub struct CalibrationRequest {
-    pub method: crate::kinematics::CalibrationMethod,
-    /// The declared pelvis forward axis (`+z`, `-x`, … or `x,y,z`).
-    pub pelvis_forward_axis: String,
-    /// Walking: the N-pose at the start of the frames, seconds.
-    pub npose_seconds: f64,
-    /// Walking: use the N-pose method when the movement cannot calibrate.
-    pub fallback_to_static: bool,
-}
-
-impl Default for CalibrationRequest {
-    fn default() -> Self {
-        CalibrationRequest {
-            method: Default::default(),
-            pelvis_forward_axis: "+z".into(),
-            npose_seconds: 2.0,
-            fallback_to_static: false,
-        }
-    }
 }
 
 #[derive(Debug, thiserror::Error)]
