@@ -15,6 +15,7 @@ mod load;
 mod replay;
 mod report;
 mod serve;
+mod serve_args;
 mod simulate;
 mod validate;
 mod validate_walking;

@@ -3,9 +3,9 @@
 //! half-closes, stored as the patient's next version, and returned.
 
 use super::auth::Scope;
+use super::calibration_wire;
 use super::context::Access;
 use super::context::Context;
-use super::convert;
 use super::error::ServiceError;
 use super::inbound::{Batches, first_start};
 use super::lifecycle::SHUTDOWN_MESSAGE;
@@ -140,7 +140,7 @@ async fn calibrate_stream(
         "calibration stored"
     );
     Ok(pb::CalibrateResponse {
-        calibration: Some(convert::calibration(&stored)),
+        calibration: Some(calibration_wire::calibration(&stored)),
     })
 }
 
@@ -198,7 +198,7 @@ fn calibration_options(start: &pb::CalibrationStart) -> Result<CalibrationOption
         }
     };
     let reference_pose = match &start.reference_pose {
-        Some(p) => convert::reference_pose(p)?,
+        Some(p) => calibration_wire::reference_pose(p)?,
         None => Default::default(),
     };
     Ok(CalibrationOptions {

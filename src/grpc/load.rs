@@ -8,7 +8,6 @@
 use super::client::{BearerToken, Credentials, GaitClient, bearer, endpoint};
 use super::pb::{self, gait_service_client::GaitServiceClient, joint_angles_response::Msg as Out};
 use super::{CONNECTION_WINDOW_BYTES, STREAM_WINDOW_BYTES, requests};
-use crate::sim::{SimOptions, simulate};
 use std::collections::VecDeque;
 use std::sync::atomic::{AtomicU64, Ordering};
 use std::sync::{Arc, Mutex, PoisonError};
@@ -103,21 +102,6 @@ pub struct Prepared {
     motion: Arc<Vec<pb::ImuFrame>>,
 }
 
-/// The simulated gait every stream sends: the calibration's frames (the
-/// 2-s N-pose, and for walking 20 s of gait after it), and the motion
-/// after the N-pose.
-fn wire_frames(walking: bool) -> (Vec<pb::ImuFrame>, Vec<pb::ImuFrame>) {
-    let sim = simulate(&SimOptions {
-        duration_s: if walking { 32.0 } else { 12.0 },
-        noise_deg: 0.5,
-        turn_deg_per_s: 10.0,
-        ..SimOptions::default()
-    });
-    let frames = requests::recording_frames(&sim.recording, 0..sim.recording.len());
-    let calibration = frames[..if walking { 22 * 60 } else { 120 }].to_vec();
-    (calibration, frames[120..].to_vec())
-}
-
 fn lock<T>(m: &Mutex<T>) -> std::sync::MutexGuard<'_, T> {
     m.lock().unwrap_or_else(PoisonError::into_inner)
 }
@@ -143,7 +127,7 @@ pub async fn prepare(plan: LoadPlan) -> Result<Prepared, LoadError> {
             .map_err(connect_error)?;
         channels.push(ch);
     }
-    let (npose, motion) = wire_frames(plan.walking);
+    let (npose, motion) = requests::load_frames(plan.walking);
     let npose = Arc::new(npose);
     let token =
         bearer(&plan.credentials).map_err(|e| tonic::Status::invalid_argument(e.to_string()))?;

@@ -20,6 +20,7 @@ pub mod pb {
 mod align;
 pub mod auth;
 mod calibrate;
+mod calibration_wire;
 pub mod client;
 pub mod codec;
 mod context;

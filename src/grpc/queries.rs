@@ -3,6 +3,7 @@
 //! authorized first and audited before its answer goes out.
 
 use super::auth::Scope;
+use super::calibration_wire;
 use super::context::{Access, Context};
 use super::convert;
 use super::error::{Reason, ServiceError};
@@ -74,7 +75,7 @@ pub(super) async fn get_calibration(
         })?;
         event.patient_id = c.patient_id.clone();
         access.record_patient(&c.patient_id);
-        Ok::<_, ServiceError>(convert::calibration(&c))
+        Ok::<_, ServiceError>(calibration_wire::calibration(&c))
     }
     .await;
     access
@@ -108,7 +109,7 @@ pub(super) async fn list_calibrations(
             .await?;
         let (rows, next_page_token) = page.cut(rows, |c| format!("v{}", c.version));
         Ok::<_, ServiceError>(pb::ListCalibrationsResponse {
-            calibrations: rows.iter().map(convert::calibration).collect(),
+            calibrations: rows.iter().map(calibration_wire::calibration).collect(),
             next_page_token,
         })
     }

@@ -105,3 +105,18 @@ pub fn session_frames(frames: Vec<pb::ImuFrame>) -> pb::JointAnglesRequest {
         })),
     }
 }
+
+/// The simulated gait every load stream sends: the calibration's frames (the
+/// 2-s N-pose, and for walking 20 s of gait after it), and the motion
+/// after the N-pose.
+pub fn load_frames(walking: bool) -> (Vec<pb::ImuFrame>, Vec<pb::ImuFrame>) {
+    let sim = crate::sim::simulate(&crate::sim::SimOptions {
+        duration_s: if walking { 32.0 } else { 12.0 },
+        noise_deg: 0.5,
+        turn_deg_per_s: 10.0,
+        ..Default::default()
+    });
+    let frames = recording_frames(&sim.recording, 0..sim.recording.len());
+    let calibration = frames[..if walking { 22 * 60 } else { 120 }].to_vec();
+    (calibration, frames[120..].to_vec())
+}

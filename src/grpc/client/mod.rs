@@ -189,7 +189,7 @@ pub async fn replay(
             .into_inner()
             .calibration
             .as_ref()
-            .map(convert::calibration_info);
+            .map(super::calibration_wire::calibration_info);
     }
 
     let total = rec.len();

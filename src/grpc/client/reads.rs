@@ -57,7 +57,7 @@ pub async fn fetch_calibration(
         })
         .await?
         .into_inner();
-    Ok(convert::calibration_info(&c))
+    Ok(super::super::calibration_wire::calibration_info(&c))
 }
 
 /// A stored session with everything its report shows: the summary, the

@@ -2,6 +2,7 @@
 //! its options, and [`Calibration::compute`], the one entry point, which
 //! dispatches on the [`CalibrationMethod`] to a file of its own per method.
 
+mod hinge;
 mod n_pose;
 pub mod walking;
 

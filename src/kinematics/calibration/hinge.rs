@@ -1,0 +1,205 @@
+//! Hinge fits for the walking calibration: a knee's axes in both sensors
+//! (SVD), their sign from flexion, and a joint's heading offset between
+//! its two sensors' global frames (`docs/CONVENTIONS.md`, "Walking
+//! calibration").
+
+use super::n_pose::StillWindow;
+use crate::kinematics::Quat;
+use crate::kinematics::angles::SensorFrame;
+use crate::kinematics::heading::wrap_pi;
+use crate::kinematics::rotation::{Axis, elementary};
+use crate::kinematics::skeleton::{Segment, Side};
+use nalgebra::{Matrix3, Vector3};
+use std::f64::consts::PI;
+
+/// Below this excitation `(σ1 − σ2)/N` a knee has not flexed enough to
+/// show its axis.
+pub const MIN_EXCITATION: f64 = 0.01;
+/// A flexion excursion counts as a movement cycle past this angle.
+pub const CYCLE_FLEXION_DEG: f64 = 30.0;
+/// Cycles a knee needs: three sit-to-stands, or a few strides.
+pub const MIN_CYCLES: usize = 3;
+/// How much a joint's hinge fit `σ1/N` must fall 20° either side of its
+/// heading offset for the offset to count as observed (walking: about
+/// 0.004; sit-to-stands: 0.00004).
+pub const MIN_HEADING_CURVATURE: f64 = 5e-4;
+/// One knee's fit over the movement.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct KneeFit {
+    pub side: Side,
+    /// `σ1/N`: 1 for a perfect hinge.
+    pub hinge_fit: f64,
+    /// `(σ1 − σ2)/N`: 0 when the knee does not flex.
+    pub excitation: f64,
+    /// Flexion excursions past [`CYCLE_FLEXION_DEG`].
+    pub cycles: usize,
+    /// The angle between the thigh's and the shank's axis headings at the
+    /// N-pose, degrees (0 for a perfect hinge and a still N-pose).
+    pub heading_agreement_deg: f64,
+    /// Whether its axes set the heading.
+    pub used: bool,
+}
+
+pub(super) fn leg(side: Side) -> [Segment; 3] {
+    match side {
+        Side::Left => [Segment::LeftThigh, Segment::LeftShank, Segment::LeftFoot],
+        Side::Right => [Segment::RightThigh, Segment::RightShank, Segment::RightFoot],
+    }
+}
+
+/// The heading offset `δ` that brings the child sensor's global frame into
+/// the parent's (`q_z(δ) ⊗ q_GS,child`): the `δ` whose
+/// `S(δ) = Σ R_pᵀ q_z(δ) R_c = S0 + sin δ·S1 + (1 − cos δ)·S2` has the
+/// largest top singular value (the joint is most nearly one hinge), by a
+/// 1° grid and a golden-section search. `None` when the movement does not
+/// show it: the fit must fall by [`MIN_HEADING_CURVATURE`] 20° either side
+/// (planar movement such as sit-to-stands, all about one horizontal axis,
+/// leaves the offset unobservable), or the two never appear together.
+pub(super) fn heading_offset(
+    movement: &[SensorFrame],
+    parent: Segment,
+    child: Segment,
+) -> Option<f64> {
+    let k = Matrix3::new(0.0, -1.0, 0.0, 1.0, 0.0, 0.0, 0.0, 0.0, 0.0);
+    let k2 = k * k;
+    let (mut s0, mut s1, mut s2) = (Matrix3::zeros(), Matrix3::zeros(), Matrix3::zeros());
+    let mut n = 0;
+    for f in movement {
+        let (Some(qp), Some(qc)) = (
+            f.orientations[parent.index()],
+            f.orientations[child.index()],
+        ) else {
+            continue;
+        };
+        let rp = qp.to_rotation_matrix().matrix().transpose();
+        let rc = *qc.to_rotation_matrix().matrix();
+        s0 += rp * rc;
+        s1 += rp * k * rc;
+        s2 += rp * k2 * rc;
+        n += 1;
+    }
+    if n == 0 {
+        return None;
+    }
+    let fit = |d: f64| {
+        (s0 + d.sin() * s1 + (1.0 - d.cos()) * s2)
+            .singular_values()
+            .max()
+            / n as f64
+    };
+    let best = (0..360)
+        .map(|i| (i as f64).to_radians() - PI)
+        .max_by(|a, b| fit(*a).total_cmp(&fit(*b)))
+        .unwrap_or(0.0);
+    // Golden section on [best − 1°, best + 1°].
+    let g = (5f64.sqrt() - 1.0) / 2.0;
+    let (mut lo, mut hi) = (best - 1f64.to_radians(), best + 1f64.to_radians());
+    for _ in 0..40 {
+        let (a, b) = (hi - g * (hi - lo), lo + g * (hi - lo));
+        if fit(a) > fit(b) {
+            hi = b;
+        } else {
+            lo = a;
+        }
+    }
+    let delta = 0.5 * (lo + hi);
+    let side = 20f64.to_radians();
+    let curvature = fit(delta) - 0.5 * (fit(delta - side) + fit(delta + side));
+    (curvature >= MIN_HEADING_CURVATURE).then(|| wrap_pi(delta))
+}
+
+/// One knee's hinge axes (SVD), sign, cycles, and its two axes at the
+/// N-pose, horizontal and of unit length, in G.
+pub(super) fn knee_fit(
+    window: &StillWindow,
+    movement: &[SensorFrame],
+    side: Side,
+    delta: f64,
+) -> (KneeFit, [Vector3<f64>; 2]) {
+    // The shank in the thigh sensor's global frame.
+    let turn = elementary(Axis::Z, delta);
+    let (thigh, shank) = match side {
+        Side::Left => (Segment::LeftThigh, Segment::LeftShank),
+        Side::Right => (Segment::RightThigh, Segment::RightShank),
+    };
+    let pairs = || {
+        movement.iter().filter_map(move |f| {
+            Some((
+                f.orientations[thigh.index()]?,
+                turn * f.orientations[shank.index()]?,
+            ))
+        })
+    };
+    let mut s = Matrix3::zeros();
+    let mut n = 0usize;
+    for (qt, qs) in pairs() {
+        s += qt.to_rotation_matrix().matrix().transpose() * qs.to_rotation_matrix().matrix();
+        n += 1;
+    }
+    let mut fit = KneeFit {
+        side,
+        hinge_fit: 0.0,
+        excitation: 0.0,
+        cycles: 0,
+        heading_agreement_deg: 0.0,
+        used: false,
+    };
+    if n < 2 {
+        return (fit, [Vector3::zeros(); 2]);
+    }
+    let svd = s.svd(true, true);
+    let (u, v_t) = (svd.u.expect("u"), svd.v_t.expect("v_t"));
+    let mut order = [0usize, 1, 2];
+    order.sort_by(|&a, &b| svd.singular_values[b].total_cmp(&svd.singular_values[a]));
+    let sv = order.map(|i| svd.singular_values[i]);
+    let mut j_t: Vector3<f64> = u.column(order[0]).into_owned();
+    let mut j_s: Vector3<f64> = v_t.row(order[0]).transpose().into_owned();
+    fit.hinge_fit = sv[0] / n as f64;
+    fit.excitation = (sv[0] - sv[1]) / n as f64;
+
+    // The sign: flexion is −θ, the twist about j_t of the knee's rotation
+    // since the N-pose, in thigh sensor coordinates.
+    let shank_npose = turn * window.means[shank.index()];
+    let rel_npose = window.means[thigh.index()].conjugate() * shank_npose;
+    let twist = |qt: Quat, qs: Quat, j: &Vector3<f64>| {
+        let d = (qt.conjugate() * qs) * rel_npose.conjugate();
+        // q and −q are one rotation: take the one with w ≥ 0.
+        let sign = if d.w < 0.0 { -1.0 } else { 1.0 };
+        2.0 * (sign * d.imag().dot(j)).atan2(sign * d.w)
+    };
+    let positive = pairs()
+        .filter(|&(qt, qs)| twist(qt, qs, &j_t) > 0.0)
+        .count();
+    if 2 * positive > n {
+        j_t = -j_t;
+        j_s = -j_s;
+    }
+    // Cycles: flexion rising past the threshold, re-armed below half of it.
+    let (up, down) = (
+        CYCLE_FLEXION_DEG.to_radians(),
+        0.5 * CYCLE_FLEXION_DEG.to_radians(),
+    );
+    let mut armed = true;
+    for (qt, qs) in pairs() {
+        let flexion = -twist(qt, qs, &j_t);
+        if armed && flexion > up {
+            fit.cycles += 1;
+            armed = false;
+        } else if flexion < down {
+            armed = true;
+        }
+    }
+    let horizontal = |q: &Quat, j: &Vector3<f64>| {
+        let a = q * j;
+        Vector3::new(a.x, a.y, 0.0).try_normalize(1e-6)
+    };
+    let (Some(a_t), Some(a_s)) = (
+        horizontal(&window.means[thigh.index()], &j_t),
+        horizontal(&shank_npose, &j_s),
+    ) else {
+        return (fit, [Vector3::zeros(); 2]);
+    };
+    fit.heading_agreement_deg = a_t.angle(&a_s).to_degrees();
+    fit.used = fit.excitation >= MIN_EXCITATION && fit.cycles >= MIN_CYCLES;
+    (fit, [a_t, a_s])
+}
