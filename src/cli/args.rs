@@ -25,6 +25,10 @@ pub struct CalibrationArgs {
     /// (with a warning) instead of failing.
     #[arg(long)]
     pub fallback_to_static: bool,
+    /// Walking: the sensors' headings disagree arbitrarily (6-D fusion, no
+    /// magnetometer); the declared pelvis axis must then be right.
+    #[arg(long)]
+    pub independent_headings: bool,
     /// Calibrate on the first S seconds of the recording (the still N-pose).
     #[arg(long, value_name = "S", default_value_t = 2.0, conflicts_with_all = ["npose_from", "npose_to"])]
     pub npose_seconds: f64,
@@ -65,6 +69,7 @@ impl CalibrationArgs {
             pelvis_forward_axis: self.pelvis_forward_axis,
             stillness_limit_deg: self.stillness_limit_deg,
             fallback_to_static: self.fallback_to_static,
+            independent_headings: self.independent_headings,
             ..CalibrationOptions::default()
         }
     }
@@ -113,6 +118,7 @@ impl CalibrationArgs {
             pelvis_forward_axis: self.pelvis_forward_axis.to_string(),
             npose_seconds,
             fallback_to_static: self.fallback_to_static,
+            independent_headings: self.independent_headings,
         })
     }
 }

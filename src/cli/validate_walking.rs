@@ -25,10 +25,12 @@ pub struct WalkingArgs {
 const NPOSE_S: f64 = 2.0;
 const WALK_S: f64 = 20.0;
 
-/// One row of the table: a name and the recordings that make it.
+/// One row of the table: a name, the recordings that make it, and whether
+/// the walking calibration is told the headings are independent (6-D).
 struct Scenario {
     name: &'static str,
     cases: Vec<SimOptions>,
+    independent: bool,
 }
 
 fn scenarios(noise_per_axis: f64, seeds: u64) -> Vec<Scenario> {
@@ -72,14 +74,17 @@ fn scenarios(noise_per_axis: f64, seeds: u64) -> Vec<Scenario> {
     };
     vec![
         Scenario {
+            independent: false,
             name: "pelvis axis 20–180° off, gait and sit-to-stand",
             cases: short(false),
         },
         Scenario {
+            independent: false,
             name: "the same, lopsided",
             cases: short(true),
         },
         Scenario {
+            independent: false,
             name: "drift ±0.5°/min per sensor, 10 min with turns",
             cases: long(SimOptions {
                 mag_drift_deg_per_min: 0.5,
@@ -87,10 +92,12 @@ fn scenarios(noise_per_axis: f64, seeds: u64) -> Vec<Scenario> {
             }),
         },
         Scenario {
+            independent: false,
             name: "offsets ±10° + drift ±0.5°/min, 10 min with turns",
             cases: long(disturbed.clone()),
         },
         Scenario {
+            independent: false,
             name: "the same + pelvis axis 20° off + lopsided",
             cases: long(SimOptions {
                 forward_axis_error_deg: 20.0,
@@ -99,7 +106,8 @@ fn scenarios(noise_per_axis: f64, seeds: u64) -> Vec<Scenario> {
             }),
         },
         Scenario {
-            name: "6-D fusion: offsets ±180°, drift ±0.5°/min, 10 min",
+            independent: true,
+            name: "6-D fusion: offsets ±180°, drift ±0.5°/min, 10 min (--independent-headings)",
             cases: long(SimOptions {
                 mag_offset_deg: 180.0,
                 mag_drift_deg_per_min: 0.5,
@@ -107,6 +115,7 @@ fn scenarios(noise_per_axis: f64, seeds: u64) -> Vec<Scenario> {
             }),
         },
         Scenario {
+            independent: false,
             name: "a 20° heading step of one sensor at 5 min",
             cases: long(SimOptions {
                 mag_step: Some((20.0, 300.0)),
@@ -114,6 +123,7 @@ fn scenarios(noise_per_axis: f64, seeds: u64) -> Vec<Scenario> {
             }),
         },
         Scenario {
+            independent: false,
             name: "60 s standing still at 4 min (drift, lopsided)",
             cases: long(SimOptions {
                 stand_still: Some((240.0, 60.0)),
@@ -123,6 +133,7 @@ fn scenarios(noise_per_axis: f64, seeds: u64) -> Vec<Scenario> {
             }),
         },
         Scenario {
+            independent: false,
             name: "no disturbance",
             cases: (1..=seeds)
                 .flat_map(|seed| {
@@ -166,7 +177,7 @@ pub fn walking(a: &WalkingArgs) -> Result<()> {
     );
     let _ = writeln!(
         s,
-        "  {:<52} {:>7} {:>14} {:>14}",
+        "  {:<78} {:>7} {:>14} {:>14}",
         "scenario", "cases", "static", "walking"
     );
     let options = CalibrationOptions::default();
@@ -175,7 +186,8 @@ pub fn walking(a: &WalkingArgs) -> Result<()> {
         for opt in &sc.cases {
             let sim = simulate(opt);
             let (_, f) = solve_recording(&sim.recording, Window::FirstSeconds(NPOSE_S), &options)?;
-            let (window, walking) = walking_window(&sim.recording, NPOSE_S, WALK_S, &options);
+            let (window, mut walking) = walking_window(&sim.recording, NPOSE_S, WALK_S, &options);
+            walking.independent_headings = sc.independent;
             let (_, w) = solve_recording(&sim.recording, window, &walking)?;
             let (f, w) = (worst_rmse(&sim.truth, &f)?, worst_rmse(&sim.truth, &w)?);
             fixed = (fixed.0.min(f), fixed.1.max(f));
@@ -184,7 +196,7 @@ pub fn walking(a: &WalkingArgs) -> Result<()> {
         let range = |(lo, hi): (f64, f64)| format!("{lo:.2}–{hi:.2}");
         let _ = writeln!(
             s,
-            "  {:<52} {:>7} {:>14} {:>14}",
+            "  {:<78} {:>7} {:>14} {:>14}",
             sc.name,
             sc.cases.len(),
             range(fixed),

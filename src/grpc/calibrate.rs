@@ -208,6 +208,7 @@ fn calibration_options(start: &pb::CalibrationStart) -> Result<CalibrationOption
         reference_pose,
         npose_frames: 0,
         fallback_to_static: start.fallback_to_static,
+        independent_headings: start.independent_headings,
         rate_hz: CalibrationOptions::default().rate_hz,
     })
 }

@@ -30,6 +30,8 @@ pub struct CalibrationRequest {
     pub npose_seconds: f64,
     /// Walking: use the N-pose method when the movement cannot calibrate.
     pub fallback_to_static: bool,
+    /// Walking: the sensors' headings disagree arbitrarily (6-D fusion).
+    pub independent_headings: bool,
 }
 
 impl Default for CalibrationRequest {
@@ -39,6 +41,7 @@ impl Default for CalibrationRequest {
             pelvis_forward_axis: "+z".into(),
             npose_seconds: 2.0,
             fallback_to_static: false,
+            independent_headings: false,
         }
     }
 }
@@ -60,6 +63,7 @@ pub fn calibration_start_for(
             CalibrationMethod::NPose => 0.0,
         },
         fallback_to_static: request.fallback_to_static,
+        independent_headings: request.independent_headings,
         ..calibration_start(patient_id, &request.pelvis_forward_axis)
     }
 }

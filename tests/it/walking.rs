@@ -384,3 +384,37 @@ fn the_real_xsens_trial_keeps_its_sagittal_angles_with_the_walking_calibration()
         assert!(cmc >= 0.98, "{}: CMC {cmc:.3}", c.column);
     }
 }
+
+/// Heading offsets at calibration (magnetometers disagreeing from the
+/// start), and 6-D fusion (headings anywhere) with
+/// `independent_headings`: far better than the static method, though not
+/// yet within the 1.5° (the hips' constant offsets: see README).
+#[test]
+fn heading_offsets_at_calibration_are_mostly_corrected() {
+    for (name, mag_offset_deg, independent, static_at_least, walking_at_most) in [
+        ("offsets ±10°", 10.0, false, 3.5, 2.5),
+        ("6-D, ±180°", 180.0, true, 20.0, 3.0),
+    ] {
+        for seed in [1, 2] {
+            let sim = simulate(&ten_minutes(SimOptions {
+                mag_offset_deg,
+                mag_drift_deg_per_min: 0.5,
+                seed,
+                ..SimOptions::default()
+            }));
+            let options = CalibrationOptions::default();
+            let (_, fixed) =
+                solve_recording(&sim.recording, Window::FirstSeconds(NPOSE_S), &options).unwrap();
+            let (window, mut walking) = walking_window(&sim.recording, NPOSE_S, WALK_S, &options);
+            walking.independent_headings = independent;
+            let (_, walked) = solve_recording(&sim.recording, window, &walking).unwrap();
+            let (fixed, walked) = (
+                worst_rmse(&sim.truth, &fixed),
+                worst_rmse(&sim.truth, &walked),
+            );
+            eprintln!("{name} seed {seed}: static {fixed:.2}°, walking {walked:.2}°");
+            assert!(fixed >= static_at_least, "{name}: static {fixed:.2}°");
+            assert!(walked <= walking_at_most, "{name}: walking {walked:.2}°");
+        }
+    }
+}

@@ -203,3 +203,86 @@ pub(super) fn knee_fit(
     fit.used = fit.excitation >= MIN_EXCITATION && fit.cycles >= MIN_CYCLES;
     (fit, [a_t, a_s])
 }
+
+/// How far (RMS, radians) a segment's up direction must swing over the
+/// movement for its gravity-only axis to be found.
+const MIN_TILT_SPREAD: f64 = 5.0 * PI / 180.0;
+
+/// A joint's heading offset from its gravity-only hinge axes: the pair
+/// `(j_p, j_c)` that best keeps `u_p·j_p = u_c·j_c` (`u` the up direction in
+/// each sensor, which no heading error touches) over the movement, then
+/// the two axes' headings at the N-pose, each in its own sensor's global
+/// frame. `None` when the pair is not well determined (neither the
+/// smallest eigenvalue alone nor the smallest two clearly below the rest)
+/// or an axis is near vertical.
+pub(super) fn gravity_offset(
+    window: &StillWindow,
+    movement: &[SensorFrame],
+    parent: Segment,
+    child: Segment,
+) -> Option<f64> {
+    use nalgebra::{Matrix6, SymmetricEigen, Vector6};
+    let mut m = Matrix6::<f64>::zeros();
+    // Each segment must tilt: a segment whose up direction stays put (a
+    // foot flat on the floor through sit-to-stands) leaves its axis free.
+    let (mut sum_p, mut sum_c, mut n) = (Vector3::zeros(), Vector3::zeros(), 0usize);
+    for f in movement {
+        let (Some(qp), Some(qc)) = (
+            f.orientations[parent.index()],
+            f.orientations[child.index()],
+        ) else {
+            continue;
+        };
+        let (up, uc) = (qp.inverse() * Vector3::z(), qc.inverse() * Vector3::z());
+        let v = Vector6::new(up.x, up.y, up.z, -uc.x, -uc.y, -uc.z);
+        m += v * v.transpose();
+        sum_p += up;
+        sum_c += uc;
+        n += 1;
+    }
+    // |mean of unit vectors| = 1 − (spread²)/2 for small spreads.
+    let tilted = |sum: Vector3<f64>| n > 0 && sum.norm() / (n as f64) < MIN_TILT_SPREAD.cos();
+    if !(tilted(sum_p) && tilted(sum_c)) {
+        return None;
+    }
+    let e = SymmetricEigen::new(m);
+    let mut order = [0usize, 1, 2, 3, 4, 5];
+    order.sort_by(|&a, &b| e.eigenvalues[a].total_cmp(&e.eigenvalues[b]));
+    // Two near solutions: the hinge axis, and both segments' long axes
+    // (up in a near-upright pose keeps u·j near 1 on both sides). Of their
+    // span, take the pair most horizontal at the N-pose, as a knee's or an
+    // ankle's axis is.
+    let l = order.map(|i| e.eigenvalues[i].max(1e-12));
+    // The hinge alone near zero, or with the long axes' pair, and clear of
+    // the rest.
+    if !(l[1] >= 10.0 * l[0] || l[2] >= 10.0 * l[1]) {
+        return None;
+    }
+    let basis = [order[0], order[1]].map(|i| e.eigenvectors.column(i).into_owned());
+    let (np, nc) = (
+        window.means[parent.index()].inverse() * Vector3::z(),
+        window.means[child.index()].inverse() * Vector3::z(),
+    );
+    let vertical = |x: &Vector6<f64>| {
+        nalgebra::Vector2::new(
+            np.dot(&Vector3::new(x[0], x[1], x[2])),
+            nc.dot(&Vector3::new(x[3], x[4], x[5])),
+        )
+    };
+    let a = nalgebra::Matrix2::from_columns(&[vertical(&basis[0]), vertical(&basis[1])]);
+    let small = SymmetricEigen::new(a.transpose() * a);
+    let c = small
+        .eigenvectors
+        .column(small.eigenvalues.imin())
+        .into_owned();
+    let x = basis[0] * c[0] + basis[1] * c[1];
+    let jp = Vector3::new(x[0], x[1], x[2]).try_normalize(1e-9)?;
+    let jc = Vector3::new(x[3], x[4], x[5]).try_normalize(1e-9)?;
+    let horizontal = |q: &Quat, j: &Vector3<f64>| {
+        let a = q * j;
+        (a.x.hypot(a.y) > 0.3).then(|| a.y.atan2(a.x))
+    };
+    let ap = horizontal(&window.means[parent.index()], &jp)?;
+    let ac = horizontal(&window.means[child.index()], &jc)?;
+    Some(wrap_pi(ap - ac))
+}

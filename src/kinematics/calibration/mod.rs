@@ -2,7 +2,7 @@
 //! its options, and [`Calibration::compute`], the one entry point, which
 //! dispatches on the [`CalibrationMethod`] to a file of its own per method.
 
-mod hinge;
+pub(crate) mod hinge;
 mod n_pose;
 pub mod walking;
 
@@ -180,6 +180,11 @@ pub struct CalibrationOptions {
     /// For [`CalibrationMethod::Walking`]: when the movement cannot
     /// calibrate, use the N-pose method (with a warning) instead of failing.
     pub fallback_to_static: bool,
+    /// For [`CalibrationMethod::Walking`]: the sensors' headings disagree
+    /// arbitrarily (6-D fusion, no magnetometer): each leg's heading is then
+    /// taken from its knees against the declared pelvis axis, which must be
+    /// right.
+    pub independent_headings: bool,
     /// For [`CalibrationMethod::Walking`]: the frames' rate, Hz (the
     /// movement's stillness test needs time).
     pub rate_hz: f64,
@@ -198,6 +203,7 @@ impl Default for CalibrationOptions {
             reference_pose: ReferencePose::default(),
             npose_frames: 0,
             fallback_to_static: false,
+            independent_headings: false,
             rate_hz: 60.0,
         }
     }

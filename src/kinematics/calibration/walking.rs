@@ -18,7 +18,7 @@ pub use super::hinge::{
     CYCLE_FLEXION_DEG, KneeFit, MIN_CYCLES, MIN_EXCITATION, MIN_HEADING_CURVATURE,
 };
 
-use super::hinge::{heading_offset, knee_fit, leg};
+use super::hinge::{gravity_offset, heading_offset, knee_fit, leg};
 use super::n_pose::{StillWindow, calibration, declared_heading, n_pose, still_means};
 use super::{Calibration, CalibrationError, CalibrationMethod, CalibrationOptions};
 use crate::kinematics::angles::SensorFrame;
@@ -27,6 +27,8 @@ use crate::kinematics::rotation::{Axis, elementary, wrap};
 use crate::kinematics::skeleton::{Joint, SEGMENTS, Side};
 use nalgebra::Vector3;
 
+/// An ankle heading offset estimated under this (degrees) is not applied.
+pub const MIN_ANKLE_OFFSET_DEG: f64 = 2.5;
 /// A declared pelvis axis further off than this is worth a warning.
 const WARN_DECLARED_OFF_DEG: f64 = 10.0;
 
@@ -112,7 +114,13 @@ pub(super) fn walking(
     }
     let (still, movement) = frames.split_at(npose);
     let mut window = still_means(still, options)?;
-    match fit_movement(&window, movement) {
+    let declared = declared_heading(&window.means, options, &mut Vec::new());
+    let independent = match (options.independent_headings, declared) {
+        (false, _) => None,
+        (true, Ok(d)) => Some(d),
+        (true, Err(e)) => return Err(e),
+    };
+    match fit_movement(&window, movement, independent) {
         Ok(MovementFit {
             heading,
             knees,
@@ -192,6 +200,9 @@ struct MovementFit {
     warnings: Vec<String>,
 }
 
+/// With `independent` (the declared pelvis heading, for sensors whose
+/// headings disagree arbitrarily), each leg is also turned to it.
+///
 /// Each knee's heading offset (thigh to shank sensor) and hinge axes from
 /// the movement, and `ψ0` from the four axes with the shanks turned into
 /// their thighs' frames. The offsets of the thighs to the pelvis and of
@@ -202,24 +213,47 @@ struct MovementFit {
 fn fit_movement(
     window: &StillWindow,
     movement: &[SensorFrame],
+    declared: Option<f64>,
 ) -> Result<MovementFit, CalibrationError> {
     let mut sensor_heading = [0.0; 7];
     let mut h = Vector3::zeros();
     let mut warnings = Vec::new();
     let knees = [Side::Left, Side::Right].map(|side| {
         let [thigh, shank, foot] = leg(side);
-        let knee = heading_offset(movement, thigh, shank).unwrap_or_else(|| {
+        let observed = heading_offset(movement, thigh, shank);
+        if observed.is_none() {
             warnings.push(format!(
-                "the movement does not show the {} knee's heading offset (walk, rather than only sit and stand, to correct it): its sensors' headings are trusted at calibration",
+                "the movement does not show the {} leg's heading offsets (walk, rather than only sit and stand, to correct them): its sensors' headings are trusted at calibration",
                 side.name()
             ));
-            0.0
-        });
+        }
+        let knee = observed.unwrap_or(0.0);
         let (fit, axes) = knee_fit(window, movement, side, knee);
+        // The ankle's offset from its gravity-only axes, where the movement
+        // shows the knee's (planar movement shows neither); under
+        // MIN_ANKLE_OFFSET_DEG it is within the estimate's bias (the
+        // ankle's secondary motions), and taken as none.
+        let ankle = observed
+            .and_then(|_| gravity_offset(window, movement, shank, foot))
+            .filter(|d| d.abs() >= MIN_ANKLE_OFFSET_DEG.to_radians())
+            .unwrap_or(0.0);
         if fit.used {
             sensor_heading[shank.index()] = knee;
-            sensor_heading[foot.index()] = knee;
-            h += axes[0] + axes[1];
+            sensor_heading[foot.index()] = knee + ankle;
+            let mut leg_h = axes[0] + axes[1];
+            // Independent headings (6-D fusion): each leg's sensors turn so
+            // that the leg's knee axes point where the declared pelvis axis
+            // says the body's right is (a leg's own axes carry a few
+            // degrees of bias, so this is only for headings that disagree).
+            if let Some(d) = declared {
+                let own = leg_h.x.atan2(-leg_h.y);
+                let turn = wrap_pi(d - own);
+                for s in [thigh, shank, foot] {
+                    sensor_heading[s.index()] += turn;
+                }
+                leg_h = elementary(Axis::Z, turn) * leg_h;
+            }
+            h += leg_h;
         }
         fit
     });
@@ -329,6 +363,28 @@ mod tests {
             for s in SEGMENTS {
                 let got = cal.sensor_to_segment[s.index()];
                 assert!(got.angle_to(&mounts[s.index()]) < 1e-6, "{s}");
+            }
+        }
+    }
+
+    #[test]
+    fn an_ideal_hinge_gives_a_heading_offset_exactly() {
+        use crate::kinematics::calibration::hinge::{gravity_offset, heading_offset};
+        for (seed, offset) in [(6, 0.4), (7, -2.5), (8, 3.0)] {
+            let (mut frames, _) = ideal_hinges(0.7, seed);
+            // The right shank sensor's fusion believes north is elsewhere.
+            for f in &mut frames {
+                let q = &mut f.orientations[Segment::RightShank.index()];
+                *q = q.map(|q| elementary(Axis::Z, offset) * q);
+            }
+            let window = still_means(&frames[..100], &options()).unwrap();
+            let movement = &frames[100..];
+            let svd = heading_offset(movement, Segment::RightThigh, Segment::RightShank).unwrap();
+            let gravity =
+                gravity_offset(&window, movement, Segment::RightThigh, Segment::RightShank)
+                    .unwrap();
+            for (name, d) in [("svd", svd), ("gravity", gravity)] {
+                assert!(wrap(d + offset).abs() < 1e-6, "{name}: {d} for {offset}");
             }
         }
     }
