@@ -147,8 +147,11 @@ impl StreamSolver {
     /// `q_GB` they came from.
     #[inline]
     pub fn solve(&mut self, t: f64, frame: &SensorFrame) -> ([Option<Quat>; 7], FrameAngles) {
-        let frame = self.corrected(t, frame);
-        self.solver.solve(&frame)
+        match &mut self.heading {
+            Some(h) => self.solver.solve(&h.correct(t, frame)),
+            // No copy of the frame on the N-pose path.
+            None => self.solver.solve(frame),
+        }
     }
 
     /// Every joint's heading correction now; `None` when not tracked.
