@@ -38,14 +38,31 @@ pub fn walking_window(
     walk_s: f64,
     options: &CalibrationOptions,
 ) -> (Window, CalibrationOptions) {
-    let npose = Window::FirstSeconds(npose_s).frames(rec);
+    walking_window_after(rec, Window::FirstSeconds(npose_s), walk_s, options)
+}
+
+/// The same for an N-pose anywhere in the recording: `walk_s` of movement
+/// follow it.
+pub fn walking_window_after(
+    rec: &Recording,
+    npose: Window,
+    walk_s: f64,
+    options: &CalibrationOptions,
+) -> (Window, CalibrationOptions) {
+    let (start, end) = match npose {
+        Window::FirstSeconds(s) => {
+            let t0 = rec.times.first().copied().unwrap_or(0.0);
+            (t0, t0 + s)
+        }
+        Window::Between(a, b) => (a, b),
+    };
     let options = CalibrationOptions {
         method: CalibrationMethod::Walking,
-        npose_frames: npose.len(),
+        npose_frames: npose.frames(rec).len(),
         rate_hz: rec.rate_hz().unwrap_or(options.rate_hz),
         ..*options
     };
-    (Window::FirstSeconds(npose_s + walk_s), options)
+    (Window::Between(start, end + walk_s), options)
 }
 
 /// Calibrates on `window` and computes the angles of every frame.

@@ -88,20 +88,11 @@ impl CalibrationArgs {
                 self.walk_seconds
             );
         }
-        let npose = window.frames(rec);
-        let (start, end) = match window {
-            Window::FirstSeconds(_) => (rec.times.first().copied().unwrap_or(0.0), None),
-            Window::Between(a, b) => (a, Some(b)),
-        };
-        let npose_end = end.unwrap_or(start + self.npose_seconds);
-        Ok((
-            Window::Between(start, npose_end + self.walk_seconds),
-            CalibrationOptions {
-                method: CalibrationMethod::Walking,
-                npose_frames: npose.len(),
-                rate_hz: rec.rate_hz().unwrap_or(options.rate_hz),
-                ..options
-            },
+        Ok(gaitq::analysis::walking_window_after(
+            rec,
+            window,
+            self.walk_seconds,
+            &options,
         ))
     }
 
