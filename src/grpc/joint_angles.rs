@@ -97,6 +97,7 @@ async fn open_session(
         })),
         inbound,
         stopped: Box::pin(svc.lifecycle.stopped()),
+        stop: svc.lifecycle.stop_flag(),
         batches: Batches::new(svc.config.max_batch_frames),
         metrics: svc.config.metrics.clone(),
     };
@@ -155,6 +156,8 @@ struct State {
     inbound: Streaming<pb::JointAnglesRequest>,
     /// Resolves when the server stops; made once for the whole stream.
     stopped: Pin<Box<dyn Future<Output = ()> + Send>>,
+    /// The same signal, checked per message without polling `stopped`.
+    stop: super::lifecycle::StopFlag,
     batches: Batches,
     metrics: Arc<Metrics>,
 }
@@ -193,10 +196,17 @@ fn responses(
 ) -> impl tokio_stream::Stream<Item = Result<pb::JointAnglesResponse, Status>> + Send + 'static {
     futures_util::stream::unfold(state, |mut st| async move {
         st.slot.0.as_ref()?;
-        let msg = tokio::select! {
-            biased;
-            _ = &mut st.stopped => None,
-            m = st.inbound.message() => Some(m),
+        // A message that is there is taken without polling `stopped` (a
+        // wait on the stop signal takes a lock per poll); the flag still
+        // stops a client that always has one.
+        let msg = if st.stop.is_set() {
+            None
+        } else {
+            tokio::select! {
+                biased;
+                m = st.inbound.message() => Some(m),
+                _ = &mut st.stopped => None,
+            }
         };
         let ended = |st: &mut State| st.slot.0.take().expect("checked at the top");
         let response = match msg {

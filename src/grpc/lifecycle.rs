@@ -71,6 +71,12 @@ impl Lifecycle {
         Ok(StreamGuard(self.open.clone(), self.gauge.clone()))
     }
 
+    /// Whether the server has told its streams to stop: one atomic load, for
+    /// a check per message.
+    pub fn stop_flag(&self) -> StopFlag {
+        StopFlag(self.stop.clone())
+    }
+
     /// Resolves when the server tells its streams to stop. Made once per
     /// stream: a new wait per message would register with the channel
     /// every time.
@@ -95,5 +101,16 @@ impl LifecycleControl {
     /// A view of the open-stream count.
     pub fn open_streams(&self) -> watch::Receiver<usize> {
         self.open.subscribe()
+    }
+}
+
+/// A cheap check of the stop signal (see [`Lifecycle::stop_flag`]).
+#[derive(Clone, Debug)]
+pub struct StopFlag(watch::Receiver<bool>);
+
+impl StopFlag {
+    /// True once the server stops its streams (or is gone).
+    pub fn is_set(&self) -> bool {
+        self.0.has_changed().unwrap_or(true) || *self.0.borrow()
     }
 }
