@@ -156,6 +156,60 @@ fn simulate_then_angles_reproduces_the_truth() {
 }
 
 #[test]
+fn a_crooked_pelvis_sensor_with_drifting_headings_through_the_cli() {
+    let (rec, truth) = (tmp("walk.csv"), tmp("walk-truth.csv"));
+    let o = gaitq(&[
+        "simulate",
+        "--duration",
+        "40",
+        "--forward-axis-error-deg",
+        "30",
+        "--mag-drift-deg-per-min",
+        "3",
+        "--seed",
+        "4",
+        "-o",
+        rec.to_str().unwrap(),
+        "--truth",
+        truth.to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let (out, truth) = (tmp("walk-angles.csv"), read_angles(&truth).unwrap());
+    let run = |extra: &[&str]| {
+        let mut args = vec!["angles", rec.to_str().unwrap(), "-o", out.to_str().unwrap()];
+        args.extend_from_slice(extra);
+        let o = gaitq(&args);
+        let stderr = String::from_utf8_lossy(&o.stderr).into_owned();
+        assert!(o.status.success(), "{stderr}");
+        (read_angles(&out).unwrap(), stderr)
+    };
+    let worst = |got: &AngleSeries| crate::support::worst_rmse(&truth, got);
+    let (fixed, _) = run(&[]);
+    let (walked, stderr) = run(&["--method", "walking", "--walk-seconds", "20"]);
+    assert!(
+        stderr.contains("walking: N-pose 120 frames, movement 1200 frames"),
+        "{stderr}"
+    );
+    assert!(stderr.contains("declared pelvis axis +30."), "{stderr}");
+    // Noise-free: the static method carries the pelvis error and the
+    // drift, the walking one neither.
+    let (fixed, walked) = (worst(&fixed), worst(&walked));
+    eprintln!("worst RMSE: static {fixed:.2}°, walking {walked:.2}°");
+    assert!(fixed > 10.0, "static {fixed}");
+    assert!(walked < 1.5, "walking {walked}");
+    let bad = gaitq(&[
+        "angles",
+        rec.to_str().unwrap(),
+        "-o",
+        out.to_str().unwrap(),
+        "--method",
+        "running",
+    ]);
+    assert!(!bad.status.success());
+    assert!(String::from_utf8_lossy(&bad.stderr).contains("n-pose, walking"));
+}
+
+#[test]
 fn validate_goniometer_beats_the_seed_and_manual_alignment() {
     let o = gaitq(&["validate", "goniometer"]);
     assert!(o.status.success());
