@@ -143,6 +143,12 @@ pub fn session_summary(s: &SessionRecord) -> pb::SessionSummary {
             }),
             _ => None,
         },
+        heading: s
+            .state
+            .heading
+            .as_ref()
+            .map(joint_headings)
+            .unwrap_or_default(),
     }
 }
 

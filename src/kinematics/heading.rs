@@ -94,6 +94,17 @@ pub enum HeadingState {
 }
 
 impl HeadingState {
+    /// The state [`HeadingState::name`] spells `name`.
+    pub fn parse(name: &str) -> Option<HeadingState> {
+        [
+            HeadingState::Startup,
+            HeadingState::Tracking,
+            HeadingState::Frozen,
+        ]
+        .into_iter()
+        .find(|s| s.name() == name)
+    }
+
     pub const fn name(self) -> &'static str {
         match self {
             HeadingState::Startup => "startup",

@@ -202,6 +202,7 @@ impl Live {
         let next = Vec::with_capacity(self.pending.len());
         let frames = std::mem::replace(&mut self.pending, next);
         self.in_flight_upto = self.record.state.gate.seen().last().unwrap_or(0);
+        self.record.state.heading = self.solver.heading();
         self.checkpoint = Some(self.shared.checkpoints.submit(
             &self.store,
             self.record.clone(),
@@ -240,6 +241,7 @@ impl Live {
         }
         self.record.status = status;
         self.record.ended_at_us = Some(now_us());
+        self.record.state.heading = self.solver.heading();
         // Everything accepted is saved first: a process killed while the
         // figures are computed loses the figures, never frames or counts.
         let audit = self.close_audit.take().map(|mut e| {

@@ -118,6 +118,9 @@ pub struct SessionState {
     /// Gait figures (or repetitions) of the whole session, computed when
     /// it ends from its stored frames.
     pub figures: Option<crate::kinematics::gait::SessionFigures>,
+    /// Walking calibrations: every joint's heading correction at the last
+    /// save.
+    pub heading: Option<[crate::kinematics::heading::JointHeading; 6]>,
 }
 
 /// One frame's result in a session.

@@ -3,7 +3,7 @@
 
 use crate::kinematics::calibration::{ReferencePose, SensorQuality};
 use crate::kinematics::gait::{SessionFigures, SideEvents, SideFigures};
-use crate::kinematics::heading::HeadingModel;
+use crate::kinematics::heading::{HeadingModel, HeadingState, JointHeading};
 use crate::kinematics::stats::AngleStats;
 use crate::kinematics::{
     Calibration, CalibrationMethod, ForwardAxis, KneeFit, Quat, SEGMENTS, Side, WalkingFit,
@@ -167,6 +167,9 @@ pub(super) struct SessionBody {
     stats: Vec<JointParts>,
     #[serde(default)]
     figures: Option<FiguresBody>,
+    /// Per joint: state, rating, offset (degrees), re-anchors.
+    #[serde(default)]
+    heading: Option<Vec<(String, f64, f64, u32)>>,
 }
 
 #[derive(Serialize, Deserialize)]
@@ -271,6 +274,18 @@ impl SessionBody {
                 })
                 .collect(),
             figures: s.figures.as_ref().map(FiguresBody::new),
+            heading: s.heading.map(|h| {
+                h.iter()
+                    .map(|j| {
+                        (
+                            j.state.name().to_owned(),
+                            j.rating,
+                            j.offset_deg,
+                            j.reanchors,
+                        )
+                    })
+                    .collect()
+            }),
         }
     }
 
@@ -301,6 +316,27 @@ impl SessionBody {
             last_timestamp_us: self.last_timestamp_us,
             stats,
             figures: self.figures.map(FiguresBody::into_domain).transpose()?,
+            heading: match self.heading {
+                None => None,
+                Some(h) => Some(heading_from_body(&h)?),
+            },
         })
     }
+}
+
+fn heading_from_body(h: &[(String, f64, f64, u32)]) -> Result<[JointHeading; 6], String> {
+    if h.len() != 6 {
+        return Err(format!("{} joints' headings, not 6", h.len()));
+    }
+    let mut out = [JointHeading::default(); 6];
+    for (o, (state, rating, offset_deg, reanchors)) in out.iter_mut().zip(h) {
+        *o = JointHeading {
+            state: HeadingState::parse(state)
+                .ok_or_else(|| format!("unknown heading state `{state}`"))?,
+            rating: *rating,
+            offset_deg: *offset_deg,
+            reanchors: *reanchors,
+        };
+    }
+    Ok(out)
 }

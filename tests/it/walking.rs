@@ -197,10 +197,16 @@ async fn a_walking_session_through_the_service_equals_offline(b: Backend) {
         .unwrap()
         .into_inner();
     let (mut n, mut reported, mut tracking) = (0usize, 0usize, false);
+    let mut summary = None;
     let (mut worst, mut worst_full) = (0f64, 0f64);
     while let Some(msg) = tokio_stream::StreamExt::next(&mut stream).await {
-        let Some(pb::joint_angles_response::Msg::Angles(batch)) = msg.unwrap().msg else {
-            continue;
+        let batch = match msg.unwrap().msg {
+            Some(pb::joint_angles_response::Msg::Angles(b)) => b,
+            Some(pb::joint_angles_response::Msg::Summary(s)) => {
+                summary = Some(s);
+                continue;
+            }
+            None => continue,
         };
         if !batch.heading.is_empty() {
             assert_eq!(batch.heading.len(), 6);
@@ -246,6 +252,45 @@ async fn a_walking_session_through_the_service_equals_offline(b: Backend) {
         "the service differs from full-precision offline by {worst_full}°"
     );
     assert!(reported >= 100, "heading states in {reported} batches");
+    let summary = summary.expect("a summary");
+    assert_eq!(summary.heading.len(), 6, "the summary's heading states");
+    assert!(
+        summary
+            .heading
+            .iter()
+            .all(|h| h.state != pb::HeadingState::Unspecified as i32
+                && h.rating > 0.0
+                && h.rating <= 1.0 + 1e-9
+                && h.offset_deg.is_finite()),
+        "{:?}",
+        summary.heading
+    );
+    // The 20° step of the right shank's sensor was re-anchored at its two
+    // joints.
+    let reanchors = |joint: &str| {
+        summary
+            .heading
+            .iter()
+            .find(|h| h.joint == joint)
+            .unwrap()
+            .reanchors
+    };
+    assert!(
+        reanchors("right_knee") >= 1 && reanchors("right_ankle") >= 1,
+        "{:?}",
+        summary.heading
+    );
+    // And as stored.
+    let stored = app
+        .client
+        .clone()
+        .get_session(pb::GetSessionRequest {
+            session_id: summary.session_id.clone(),
+        })
+        .await
+        .unwrap()
+        .into_inner();
+    assert_eq!(stored.heading, summary.heading);
     assert!(tracking, "every joint tracking at some point");
     app.finish().await;
 }
