@@ -50,7 +50,7 @@ async fn calibrate_stream(
     let mut frames = Vec::new();
     // For a walking calibration: how many accepted frames lie within the
     // N-pose (by their time stamps, from the first accepted frame's).
-    let npose_us = (npose_seconds(&start)? * 1e6) as i64;
+    let npose_us = npose_seconds(&start)?.map(|s| (s * 1e6) as i64);
     let (mut first_us, mut npose_frames) = (None, 0usize);
     let mut last_us = 0i64;
     let (mut rejected, mut first_rejection) = (0u64, None);
@@ -76,7 +76,7 @@ async fn calibrate_stream(
             match gate.admit(&RawFrame::from(f)) {
                 Admission::Accept(frame) => {
                     let t0 = *first_us.get_or_insert(f.timestamp_us);
-                    if f.timestamp_us - t0 < npose_us {
+                    if npose_us.is_some_and(|n| f.timestamp_us - t0 < n) {
                         npose_frames += 1;
                     }
                     last_us = last_us.max(f.timestamp_us - t0);
@@ -90,7 +90,7 @@ async fn calibrate_stream(
             }
         }
     }
-    if options.method == CalibrationMethod::Walking {
+    if let Some(npose_us) = npose_us {
         let movement_s = (last_us - npose_us) as f64 / 1e6;
         if movement_s > MAX_MOVEMENT_S {
             return Err(ServiceError::invalid(
@@ -149,15 +149,15 @@ const MAX_MOVEMENT_S: f64 = 60.0;
 /// The N-pose of a walking calibration when `npose_seconds` is 0.
 const DEFAULT_NPOSE_S: f64 = 2.0;
 
-/// The N-pose length a walking calibration asks for (0 for the N-pose method,
-/// whose every frame is still).
-fn npose_seconds(start: &pb::CalibrationStart) -> Result<f64, ServiceError> {
+/// The N-pose length a walking calibration asks for (`None` for the N-pose
+/// method, whose every frame is still).
+fn npose_seconds(start: &pb::CalibrationStart) -> Result<Option<f64>, ServiceError> {
     if start.method != pb::CalibrationMethod::Walking as i32 {
-        return Ok(f64::INFINITY);
+        return Ok(None);
     }
     match start.npose_seconds {
-        0.0 => Ok(DEFAULT_NPOSE_S),
-        x if x.is_finite() && x > 0.0 && x <= 30.0 => Ok(x),
+        0.0 => Ok(Some(DEFAULT_NPOSE_S)),
+        x if x.is_finite() && x > 0.0 && x <= 30.0 => Ok(Some(x)),
         x => Err(ServiceError::invalid(
             "start.npose_seconds",
             format!("must be more than 0 and at most 30 seconds, got {x}"),

@@ -131,14 +131,20 @@ pub async fn prepare(plan: LoadPlan) -> Result<Prepared, LoadError> {
     let npose = Arc::new(npose);
     let token =
         bearer(&plan.credentials).map_err(|e| tonic::Status::invalid_argument(e.to_string()))?;
+    let method = requests::CalibrationRequest {
+        method: if plan.walking {
+            crate::kinematics::CalibrationMethod::Walking
+        } else {
+            crate::kinematics::CalibrationMethod::NPose
+        },
+        ..Default::default()
+    };
     let mut cals = tokio::task::JoinSet::new();
     for i in 0..plan.streams {
         let mut client =
             GaitServiceClient::with_interceptor(channels[i % connections].clone(), token.clone());
-        let mut start = requests::calibration_start(&format!("{}-{i}", plan.patient_prefix), "");
-        if plan.walking {
-            start.method = pb::CalibrationMethod::Walking as i32;
-        }
+        let start =
+            requests::calibration_start_for(&format!("{}-{i}", plan.patient_prefix), &method);
         let npose = npose.clone();
         cals.spawn(async move {
             let reqs = requests::calibrate_requests(start, &npose, 500);

@@ -115,10 +115,10 @@ pub(super) fn walking(
     let (still, movement) = frames.split_at(npose);
     let mut window = still_means(still, options)?;
     let declared = declared_heading(&window.means, options, &mut Vec::new());
-    let independent = match (options.independent_headings, declared) {
+    let independent = match (options.independent_headings, &declared) {
         (false, _) => None,
-        (true, Ok(d)) => Some(d),
-        (true, Err(e)) => return Err(e),
+        (true, Ok(d)) => Some(*d),
+        (true, Err(e)) => return Err(e.clone()),
     };
     match fit_movement(&window, movement, independent) {
         Ok(MovementFit {
@@ -128,9 +128,7 @@ pub(super) fn walking(
             warnings,
         }) => {
             window.warnings.extend(warnings);
-            let declared_axis_error_deg = declared_heading(&window.means, options, &mut Vec::new())
-                .ok()
-                .map(|d| wrap(d - heading).to_degrees());
+            let declared_axis_error_deg = declared.ok().map(|d| wrap(d - heading).to_degrees());
             if let Some(off) = declared_axis_error_deg.filter(|d| d.abs() > WARN_DECLARED_OFF_DEG) {
                 window.warnings.push(format!(
                     "the declared pelvis forward axis {} is {off:.1}° off the heading from the knees; the knees' heading is used",
