@@ -2,6 +2,7 @@
 //! (in-memory SQLite, or a new PostgreSQL database when
 //! GAITQ_TEST_DATABASE_URL is set), and a typed client.
 
+use gaitq::grpc::client::ReplayOptions;
 use gaitq::grpc::pb::gait_service_client::GaitServiceClient;
 use gaitq::grpc::{self, ServeError, ServerConfig, pb, requests};
 use gaitq::model::Recording;
@@ -320,4 +321,54 @@ impl Drop for Proxy {
         self.accept.abort();
         self.cut();
     }
+}
+
+/// A test gateway's options: calibrate on the recording's first two
+/// seconds, then stream as fast as the server takes it; tests override
+/// what they need.
+pub fn gateway(server: String, patient: &str, rec: &Recording) -> ReplayOptions {
+    ReplayOptions {
+        server,
+        credentials: Default::default(),
+        patient_id: patient.to_owned(),
+        label: "test".into(),
+        batch: 10,
+        speed: 0.0,
+        calibration_frames: Some(rec.window(0.0, 2.0)),
+        calibration: Default::default(),
+        max_retries: 10,
+    }
+}
+
+/// Session `session_id` as stored holds seqs 1..=total, each exactly once.
+pub async fn assert_every_frame_once(store: &Store, session_id: &str, total: u64, what: &str) {
+    let seqs: Vec<u64> = store
+        .load_frames(session_id)
+        .await
+        .unwrap()
+        .iter()
+        .map(|f| f.seq)
+        .collect();
+    assert_eq!(
+        seqs,
+        (1..=total).collect::<Vec<_>>(),
+        "{what}: every frame exactly once"
+    );
+}
+
+/// A wire angle frame's six joints, `[flexion, adduction, internal
+/// rotation]` each, in `Joint::ALL` order.
+pub fn angles_of(f: &pb::AngleFrame) -> [Option<[f64; 3]>; 6] {
+    [
+        &f.left_hip,
+        &f.right_hip,
+        &f.left_knee,
+        &f.right_knee,
+        &f.left_ankle,
+        &f.right_ankle,
+    ]
+    .map(|j| {
+        j.as_ref()
+            .map(|a| [a.flexion, a.adduction, a.internal_rotation])
+    })
 }

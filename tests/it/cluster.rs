@@ -92,15 +92,10 @@ async fn three_servers_one_killed_every_session_completes_on_the_others() {
     let mut gateways = tokio::task::JoinSet::new();
     for i in 0..SESSIONS {
         let opt = ReplayOptions {
-            server: format!("http://{proxy_addr}"),
-            credentials: Default::default(),
-            patient_id: format!("p-node-{i}"),
             label: "cluster".into(),
-            batch: 10,
             speed: 2.0,
-            calibration_frames: Some(rec.window(0.0, 2.0)),
-            calibration: Default::default(),
             max_retries: 20,
+            ..crate::app::gateway(format!("http://{proxy_addr}"), &format!("p-node-{i}"), &rec)
         };
         let rec = rec.clone();
         gateways.spawn(async move { (i, replay(&opt, &rec, |_| {}).await) });
@@ -138,18 +133,13 @@ async fn three_servers_one_killed_every_session_completes_on_the_others() {
             .await
             .unwrap();
         assert_eq!(sessions.len(), 1);
-        let seqs: Vec<u64> = store
-            .load_frames(&sessions[0].session_id)
-            .await
-            .unwrap()
-            .iter()
-            .map(|f| f.seq)
-            .collect();
-        assert_eq!(
-            seqs,
-            (1..=total).collect::<Vec<_>>(),
-            "p-node-{i}: every frame once"
-        );
+        crate::app::assert_every_frame_once(
+            &store,
+            &sessions[0].session_id,
+            total,
+            &format!("p-node-{i}"),
+        )
+        .await;
     }
     store.close().await;
     proxy.abort();

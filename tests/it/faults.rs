@@ -96,16 +96,12 @@ async fn sigkill_at_random_points_loses_nothing(b: Backend) {
     for n in 0..SESSIONS {
         let patient = format!("p-fault-{n}");
         let opt = ReplayOptions {
-            server: format!("http://127.0.0.1:{port}"),
-            credentials: Default::default(),
-            patient_id: patient.clone(),
             label: "fault".into(),
             batch: 12,
             // Four times real time: a session streams for about 3.5 s.
             speed: 4.0,
-            calibration_frames: Some(rec.window(0.0, 2.0)),
-            calibration: Default::default(),
             max_retries: 30,
+            ..crate::app::gateway(format!("http://127.0.0.1:{port}"), &patient, &rec)
         };
         let answered = Arc::new(AtomicU64::new(0));
         let seen = answered.clone();
@@ -154,13 +150,7 @@ async fn sigkill_at_random_points_loses_nothing(b: Backend) {
             .unwrap();
         let sessions = store.list_sessions(&patient, 10, None).await.unwrap();
         assert_eq!(sessions.len(), 1, "one session for {patient}");
-        let frames = store.load_frames(&summary.session_id).await.unwrap();
-        let seqs: Vec<u64> = frames.iter().map(|f| f.seq).collect();
-        assert_eq!(
-            seqs,
-            (1..=total).collect::<Vec<_>>(),
-            "{patient}: every frame exactly once"
-        );
+        crate::app::assert_every_frame_once(&store, &summary.session_id, total, &patient).await;
         assert_eq!(sessions[0].state.gate.seen().ranges(), &[(1, total)]);
         store.close().await;
     }

@@ -17,21 +17,6 @@ use tonic_health::pb::health_check_response::ServingStatus;
 
 const FIXTURE: &str = "synthetic/gait_noisefree.csv";
 
-fn angles_of(f: &pb::AngleFrame) -> [Option<[f64; 3]>; 6] {
-    [
-        &f.left_hip,
-        &f.right_hip,
-        &f.left_knee,
-        &f.right_knee,
-        &f.left_ankle,
-        &f.right_ankle,
-    ]
-    .map(|j| {
-        j.as_ref()
-            .map(|a| [a.flexion, a.adduction, a.internal_rotation])
-    })
-}
-
 /// Runs a whole session: start, the batches, half-close. Returns the
 /// angle batches and the summary.
 async fn run_session(

@@ -110,15 +110,11 @@ async fn replay_survives_a_cut_connection_with_every_frame_once(b: Backend) {
     let rec = fixture("synthetic/gait_noisefree.csv");
     let proxy = Proxy::start(app.addr).await;
     let opt = ReplayOptions {
-        credentials: Default::default(),
-        server: format!("http://{}", proxy.addr),
-        patient_id: "p-replay".into(),
         label: "cut".into(),
         batch: 20,
         speed: 4.0,
-        calibration_frames: Some(rec.window(0.0, 2.0)),
-        calibration: Default::default(),
         max_retries: 8,
+        ..crate::app::gateway(format!("http://{}", proxy.addr), "p-replay", &rec)
     };
     let acked = Arc::new(AtomicU64::new(0));
     let seen = acked.clone();
@@ -191,15 +187,10 @@ async fn a_report_of_a_stored_session_has_its_curves_and_gait_cycles() {
         ..Default::default()
     });
     let opt = ReplayOptions {
-        credentials: Default::default(),
-        server: format!("http://{}", app.addr),
-        patient_id: "p-report".into(),
         label: "walk".into(),
         batch: 100,
-        speed: 0.0,
-        calibration_frames: Some(sim.recording.window(0.0, 2.0)),
-        calibration: Default::default(),
         max_retries: 1,
+        ..crate::app::gateway(format!("http://{}", app.addr), "p-report", &sim.recording)
     };
     let outcome = replay(&opt, &sim.recording, |_| {}).await.unwrap();
     let id = outcome.summary.unwrap().session_id;

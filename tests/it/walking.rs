@@ -218,25 +218,12 @@ async fn a_walking_session_through_the_service_equals_offline(b: Backend) {
         }
         for f in &batch.frames {
             let (want, want_full) = (&offline.frames[n], &full.frames[n]);
-            for (j, a) in [
-                &f.left_hip,
-                &f.right_hip,
-                &f.left_knee,
-                &f.right_knee,
-                &f.left_ankle,
-                &f.right_ankle,
-            ]
-            .iter()
-            .enumerate()
-            {
-                let a = a.as_ref().unwrap();
+            for (j, a) in angles_of(f).iter().enumerate() {
+                let a = a.unwrap();
                 let (w, wf) = (want.joints[j].unwrap(), want_full.joints[j].unwrap());
-                for (k, x) in [a.flexion, a.adduction, a.internal_rotation]
-                    .iter()
-                    .enumerate()
-                {
-                    worst = worst.max((x - w[k]).abs());
-                    worst_full = worst_full.max((x - wf[k]).abs());
+                for k in 0..3 {
+                    worst = worst.max((a[k] - w[k]).abs());
+                    worst_full = worst_full.max((a[k] - wf[k]).abs());
                 }
             }
             n += 1;

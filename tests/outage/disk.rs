@@ -5,7 +5,7 @@
 //! The disk is a small ext4 image, loop-mounted; where that cannot be set
 //! up (no root, no loop device) the tests say so and pass.
 
-use crate::app::{TestApp, spawn_app_at};
+use crate::app::{TestApp, assert_every_frame_once, gateway, spawn_app_at};
 use gaitq::grpc::client::{ReplayOptions, ReplayOutcome, replay};
 use gaitq::grpc::{ServerConfig, pb, reason_of};
 use gaitq::session::SessionStatus;
@@ -118,15 +118,10 @@ fn start_gateway(
     });
     let rec = Arc::new(sim.recording);
     let opt = ReplayOptions {
-        server: format!("http://{}", app.addr),
-        credentials: Default::default(),
-        patient_id: patient.into(),
         label: "disk".into(),
         batch: 6,
         speed: 1.0,
-        calibration_frames: Some(rec.window(0.0, 2.0)),
-        calibration: Default::default(),
-        max_retries: 10,
+        ..gateway(format!("http://{}", app.addr), patient, &rec)
     };
     let total = rec.len() as u64;
     let gateway =
@@ -175,15 +170,7 @@ async fn everything_stored_once(
     let s = outcome.summary.expect("a summary");
     assert_eq!(s.status, Some(SessionStatus::Completed));
     assert_eq!(s.frames_accepted, total);
-    let seqs: Vec<u64> = app
-        .store
-        .load_frames(&s.session_id)
-        .await
-        .unwrap()
-        .iter()
-        .map(|f| f.seq)
-        .collect();
-    assert_eq!(seqs, (1..=total).collect::<Vec<_>>(), "every frame once");
+    assert_every_frame_once(&app.store, &s.session_id, total, "the session").await;
     app.client
         .clone()
         .register_patient(pb::RegisterPatientRequest {

@@ -84,16 +84,15 @@ async fn postgres_stopped_and_started_under_live_streams_loses_nothing() {
     let mut gateways = tokio::task::JoinSet::new();
     for i in 0..STREAMS {
         let opt = ReplayOptions {
-            server: format!("http://{}", app.addr),
-            credentials: Default::default(),
-            patient_id: format!("p-outage-{i}"),
             label: "outage".into(),
             batch: 6,
             // Real time: ten seconds of frames after the two-second N-pose.
             speed: 1.0,
-            calibration_frames: Some(rec.window(0.0, 2.0)),
-            calibration: Default::default(),
-            max_retries: 10,
+            ..app::gateway(
+                format!("http://{}", app.addr),
+                &format!("p-outage-{i}"),
+                &rec,
+            )
         };
         let rec = rec.clone();
         gateways.spawn(async move { (i, replay(&opt, &rec, |_| {}).await) });
@@ -123,19 +122,8 @@ async fn postgres_stopped_and_started_under_live_streams_loses_nothing() {
         let s = outcome.summary.unwrap();
         assert_eq!(s.status, Some(SessionStatus::Completed), "gateway {i}");
         assert_eq!(s.frames_accepted, total, "gateway {i}");
-        let seqs: Vec<u64> = app
-            .store
-            .load_frames(&s.session_id)
-            .await
-            .unwrap()
-            .iter()
-            .map(|f| f.seq)
-            .collect();
-        assert_eq!(
-            seqs,
-            (1..=total).collect::<Vec<_>>(),
-            "gateway {i}: every frame once"
-        );
+        app::assert_every_frame_once(&app.store, &s.session_id, total, &format!("gateway {i}"))
+            .await;
         done += 1;
     }
     assert_eq!(done, STREAMS);
