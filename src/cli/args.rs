@@ -25,8 +25,9 @@ pub struct CalibrationArgs {
     /// (with a warning) instead of failing.
     #[arg(long)]
     pub fallback_to_static: bool,
-    /// Walking: the sensors' headings disagree arbitrarily (6-D fusion, no
-    /// magnetometer); the declared pelvis axis must then be right.
+    /// Walking: do not trust the sensors' headings against each other (6-D
+    /// fusion, disturbed magnetometers); the legs are linked through the
+    /// hips, the pelvis's heading comes from the declared axis.
     #[arg(long)]
     pub independent_headings: bool,
     /// Calibrate on the first S seconds of the recording (the still N-pose).

@@ -72,6 +72,11 @@ fn scenarios(noise_per_axis: f64, seeds: u64) -> Vec<Scenario> {
         mag_drift_deg_per_min: 0.5,
         ..base.clone()
     };
+    let crooked = SimOptions {
+        forward_axis_error_deg: 20.0,
+        lopsided: true,
+        ..disturbed.clone()
+    };
     vec![
         Scenario {
             independent: false,
@@ -97,13 +102,19 @@ fn scenarios(noise_per_axis: f64, seeds: u64) -> Vec<Scenario> {
             cases: long(disturbed.clone()),
         },
         Scenario {
+            independent: true,
+            name: "the same, --independent-headings",
+            cases: long(disturbed.clone()),
+        },
+        Scenario {
             independent: false,
             name: "the same + pelvis axis 20° off + lopsided",
-            cases: long(SimOptions {
-                forward_axis_error_deg: 20.0,
-                lopsided: true,
-                ..disturbed
-            }),
+            cases: long(crooked.clone()),
+        },
+        Scenario {
+            independent: true,
+            name: "the same, --independent-headings",
+            cases: long(crooked),
         },
         Scenario {
             independent: true,

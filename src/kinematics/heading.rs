@@ -203,7 +203,7 @@ impl Probes {
 /// `(w sin d, w cos d)` of one joint in one frame: the cross and dot
 /// products of the horizontal parts of the two segments' Z axes.
 #[inline]
-fn constraint(qp: &Quat, zp: &Vector3<f64>, qc: &Quat, zc: &Vector3<f64>) -> (f64, f64) {
+pub(crate) fn constraint(qp: &Quat, zp: &Vector3<f64>, qc: &Quat, zc: &Vector3<f64>) -> (f64, f64) {
     let (p, c) = (qp * zp, qc * zc);
     (p.y * c.x - p.x * c.y, p.x * c.x + p.y * c.y)
 }

@@ -418,19 +418,31 @@ fn the_real_xsens_trial_keeps_its_sagittal_angles_with_the_walking_calibration()
 }
 
 /// Heading offsets at calibration (magnetometers disagreeing from the
-/// start), and 6-D fusion (headings anywhere) with
-/// `independent_headings`: far better than the static method, though not
-/// yet within the 1.5° (the hips' constant offsets: see README).
+/// start) and 6-D fusion (headings anywhere): with `independent_headings`
+/// the legs are linked through the hips and within the targets,
+/// also with the pelvis sensor 20° off and lopsided gait; with the legs'
+/// headings trusted, the offsets between the legs stay (up to 2.3°).
 #[test]
-fn heading_offsets_at_calibration_are_mostly_corrected() {
-    for (name, mag_offset_deg, independent, static_at_least, walking_at_most) in [
-        ("offsets ±10°", 10.0, false, 3.5, 2.5),
-        ("6-D, ±180°", 180.0, true, 20.0, 3.0),
+fn heading_offsets_at_calibration_are_corrected() {
+    for (name, mag_offset_deg, independent, crooked, static_at_least, walking_at_most) in [
+        ("offsets ±10°, trusted", 10.0, false, false, 3.5, 2.5),
+        ("offsets ±10°, independent", 10.0, true, false, 3.5, 1.5),
+        (
+            "offsets ±10°, pelvis 20° off, lopsided, independent",
+            10.0,
+            true,
+            true,
+            5.0,
+            2.0,
+        ),
+        ("6-D, ±180°, independent", 180.0, true, false, 20.0, 1.5),
     ] {
         for seed in [1, 2] {
             let sim = simulate(&ten_minutes(SimOptions {
                 mag_offset_deg,
                 mag_drift_deg_per_min: 0.5,
+                forward_axis_error_deg: if crooked { 20.0 } else { 0.0 },
+                lopsided: crooked,
                 seed,
                 ..SimOptions::default()
             }));

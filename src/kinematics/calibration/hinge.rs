@@ -6,8 +6,8 @@
 use super::n_pose::StillWindow;
 use crate::kinematics::Quat;
 use crate::kinematics::angles::SensorFrame;
-use crate::kinematics::heading::wrap_pi;
-use crate::kinematics::rotation::{Axis, elementary};
+use crate::kinematics::heading::{constraint, wrap_pi};
+use crate::kinematics::rotation::{Axis, elementary, factor_zxy};
 use crate::kinematics::skeleton::{Segment, Side};
 use nalgebra::{Matrix3, Vector3};
 use std::f64::consts::PI;
@@ -107,6 +107,71 @@ pub(super) fn heading_offset(
     let curvature = fit(delta) - 0.5 * (fit(delta - side) + fit(delta + side));
     (curvature >= MIN_HEADING_CURVATURE).then(|| wrap_pi(delta))
 }
+
+/// A leg's heading offset to the pelvis sensor's global frame: the turn
+/// `δ` of the thigh sensor's frame (`q_z(δ) ⊗ q_GS,thigh`) for which the
+/// hip's adduction does not follow its flexion over the movement (their
+/// regression slope is zero). A wrong `δ` tilts the hip's flexion axis
+/// about the vertical, so that adduction follows flexion by about `δ`
+/// per radian. The hip's own rotation does not enter, as it does into a
+/// fit from gravity alone (a thigh rotating as it flexes moves its up
+/// direction sideways). `frames` are the pelvis's and the thigh's `q_GB`
+/// at the N-pose in the pelvis sensor's frame; `start` is a first guess,
+/// within about 45° (the slope also vanishes half a turn away).
+/// `None` when the hip flexes too little to tell.
+pub(super) fn hip_offset(
+    window: &StillWindow,
+    movement: &[SensorFrame],
+    thigh: Segment,
+    [pelvis_b, thigh_b]: [Quat; 2],
+    start: f64,
+) -> Option<f64> {
+    let p_sb = window.means[Segment::Pelvis.index()].inverse() * pelvis_b;
+    let t_npose = window.means[thigh.index()].inverse();
+    // The slope of adduction on flexion with the thigh's frame turned `d`.
+    let slope = |d: f64| -> Option<f64> {
+        let (turn, back) = (elementary(Axis::Z, d), elementary(Axis::Z, -d));
+        let (mut n, mut sf, mut sa, mut sff, mut sfa) = (0.0, 0.0, 0.0, 0.0, 0.0);
+        for f in movement {
+            let (Some(qp), Some(qt)) = (
+                f.orientations[Segment::Pelvis.index()],
+                f.orientations[thigh.index()],
+            ) else {
+                continue;
+            };
+            let seg_p = qp * p_sb;
+            let seg_t = turn * qt * t_npose * back * thigh_b;
+            let [flex, add, _] = factor_zxy(&(seg_p.inverse() * seg_t));
+            n += 1.0;
+            sf += flex;
+            sa += add;
+            sff += flex * flex;
+            sfa += flex * add;
+        }
+        let var = sff / n - (sf / n).powi(2);
+        (n > 0.0 && var >= MIN_HIP_FLEXION_SPREAD.powi(2))
+            .then(|| (sfa / n - sf * sa / (n * n)) / var)
+    };
+    // Secant steps: the slope is nearly linear in `d`.
+    let (mut d0, mut d1) = (start, start + 1f64.to_radians());
+    let (mut s0, mut s1) = (slope(d0)?, slope(d1)?);
+    for _ in 0..8 {
+        if (s1 - s0).abs() < 1e-12 {
+            break;
+        }
+        let d2 = d1 - s1 * (d1 - d0) / (s1 - s0);
+        (d0, s0) = (d1, s1);
+        d1 = d2;
+        s1 = slope(d1)?;
+        if (d1 - d0).abs() < 1e-7 {
+            break;
+        }
+    }
+    Some(wrap_pi(d1))
+}
+
+/// The RMS spread of hip flexion (radians) [`hip_offset`] needs.
+const MIN_HIP_FLEXION_SPREAD: f64 = 5.0 * PI / 180.0;
 
 /// One knee's hinge axes (SVD), sign, cycles, and its two axes at the
 /// N-pose, horizontal and of unit length, in G.
@@ -208,13 +273,43 @@ pub(super) fn knee_fit(
 /// movement for its gravity-only axis to be found.
 const MIN_TILT_SPREAD: f64 = 5.0 * PI / 180.0;
 
+/// A joint's heading offset: the heading `δ` that brings the child
+/// sensor's global frame into the parent's (`q_z(δ) ⊗ q_GS,child`), from
+/// one axis seen from both sides (`parent_axis`, `child_axis` in the
+/// sensors' coordinates) by the closed-form 1-D estimate
+/// `atan2(Σ w sin d, Σ w cos d)` over the movement. `None` when the axes
+/// are never horizontal enough to compare.
+fn axis_offset(
+    movement: &[SensorFrame],
+    parent: Segment,
+    parent_axis: &Vector3<f64>,
+    child: Segment,
+    child_axis: &Vector3<f64>,
+) -> Option<f64> {
+    let (mut s, mut c, mut n) = (0.0, 0.0, 0usize);
+    for f in movement {
+        if let (Some(qp), Some(qc)) = (
+            f.orientations[parent.index()],
+            f.orientations[child.index()],
+        ) {
+            let (ws, wc) = constraint(&qp, parent_axis, &qc, child_axis);
+            s += ws;
+            c += wc;
+            n += 1;
+        }
+    }
+    (n > 0 && s.hypot(c) / (n as f64) > 0.5).then(|| s.atan2(c))
+}
+
 /// A joint's heading offset from its gravity-only hinge axes: the pair
 /// `(j_p, j_c)` that best keeps `u_p·j_p = u_c·j_c` (`u` the up direction in
 /// each sensor, which no heading error touches) over the movement, then
-/// the two axes' headings at the N-pose, each in its own sensor's global
-/// frame. `None` when the pair is not well determined (neither the
+/// the heading that makes the two axes agree in G over the movement
+/// ([`axis_offset`]; at one instant, the N-pose say, the secondary
+/// motions of a joint that is not quite a hinge turn them apart by
+/// degrees). `None` when the pair is not well determined (neither the
 /// smallest eigenvalue alone nor the smallest two clearly below the rest)
-/// or an axis is near vertical.
+/// or the axes are never horizontal enough.
 pub(super) fn gravity_offset(
     window: &StillWindow,
     movement: &[SensorFrame],
@@ -278,11 +373,5 @@ pub(super) fn gravity_offset(
     let x = basis[0] * c[0] + basis[1] * c[1];
     let jp = Vector3::new(x[0], x[1], x[2]).try_normalize(1e-9)?;
     let jc = Vector3::new(x[3], x[4], x[5]).try_normalize(1e-9)?;
-    let horizontal = |q: &Quat, j: &Vector3<f64>| {
-        let a = q * j;
-        (a.x.hypot(a.y) > 0.3).then(|| a.y.atan2(a.x))
-    };
-    let ap = horizontal(&window.means[parent.index()], &jp)?;
-    let ac = horizontal(&window.means[child.index()], &jc)?;
-    Some(wrap_pi(ap - ac))
+    axis_offset(movement, parent, &jp, child, &jc)
 }

@@ -180,10 +180,11 @@ pub struct CalibrationOptions {
     /// For [`CalibrationMethod::Walking`]: when the movement cannot
     /// calibrate, use the N-pose method (with a warning) instead of failing.
     pub fallback_to_static: bool,
-    /// For [`CalibrationMethod::Walking`]: the sensors' headings disagree
-    /// arbitrarily (6-D fusion, no magnetometer): each leg's heading is then
-    /// taken from its knees against the declared pelvis axis, which must be
-    /// right.
+    /// For [`CalibrationMethod::Walking`]: the sensors' headings are not to
+    /// be trusted against each other (6-D fusion, or a field that disturbs
+    /// the magnetometers): each leg is then linked to the pelvis sensor
+    /// through its hip (assuming hip adduction does not follow flexion in
+    /// the walk), and the pelvis's heading comes from the declared axis.
     pub independent_headings: bool,
     /// For [`CalibrationMethod::Walking`]: the frames' rate, Hz (the
     /// movement's stillness test needs time).

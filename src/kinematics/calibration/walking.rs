@@ -18,17 +18,17 @@ pub use super::hinge::{
     CYCLE_FLEXION_DEG, KneeFit, MIN_CYCLES, MIN_EXCITATION, MIN_HEADING_CURVATURE,
 };
 
-use super::hinge::{gravity_offset, heading_offset, knee_fit, leg};
+use super::body_frame;
+use super::hinge::{gravity_offset, heading_offset, hip_offset, knee_fit, leg};
 use super::n_pose::{StillWindow, calibration, declared_heading, n_pose, still_means};
 use super::{Calibration, CalibrationError, CalibrationMethod, CalibrationOptions};
+use crate::kinematics::Quat;
 use crate::kinematics::angles::SensorFrame;
 use crate::kinematics::heading::{HeadingModel, HeadingSettings, anchors, wrap_pi};
 use crate::kinematics::rotation::{Axis, elementary, wrap};
-use crate::kinematics::skeleton::{Joint, SEGMENTS, Side};
+use crate::kinematics::skeleton::{Joint, SEGMENTS, Segment, Side};
 use nalgebra::Vector3;
 
-/// An ankle heading offset estimated under this (degrees) is not applied.
-pub const MIN_ANKLE_OFFSET_DEG: f64 = 2.5;
 /// A declared pelvis axis further off than this is worth a warning.
 const WARN_DECLARED_OFF_DEG: f64 = 10.0;
 
@@ -120,7 +120,12 @@ pub(super) fn walking(
         (true, Ok(d)) => Some(*d),
         (true, Err(e)) => return Err(e.clone()),
     };
-    match fit_movement(&window, movement, independent) {
+    match fit_movement(
+        &window,
+        movement,
+        independent,
+        &options.reference_pose.segment_offsets(),
+    ) {
         Ok(MovementFit {
             heading,
             knees,
@@ -198,24 +203,31 @@ struct MovementFit {
     warnings: Vec<String>,
 }
 
-/// With `independent` (the declared pelvis heading, for sensors whose
-/// headings disagree arbitrarily), each leg is also turned to it.
+/// Each knee's heading offset (thigh to shank sensor) and hinge axes come
+/// from the movement, the ankle's offset from its gravity-only axes
+/// ([`gravity_offset`]), and `ψ0` from the four knee axes summed, where
+/// the mirror-image biases of the two knees' secondary motions cancel.
 ///
-/// Each knee's heading offset (thigh to shank sensor) and hinge axes from
-/// the movement, and `ψ0` from the four axes with the shanks turned into
-/// their thighs' frames. The offsets of the thighs to the pelvis and of
-/// the feet to the shanks are not taken from the calibration: from
-/// orientations alone the hip's is not observable, and the ankle's
-/// secondary motions bias its hinge fit by degrees; both joints are
-/// tracked from here on for drift ([`crate::kinematics::heading`]).
+/// The legs' frames against the pelvis sensor's are trusted (9-D
+/// magnetometers), unless `declared` is given (the declared pelvis
+/// heading, for sensors whose headings disagree: 6-D fusion, disturbed
+/// fields): then each leg is linked to the pelvis through its hip
+/// ([`hip_offset`]: adduction must not follow flexion). That assumption
+/// holds in the simulator but not quite in real gait (on the public Xsens
+/// trial it links the legs 24° apart, where their knees' axes say 6°), so
+/// it is not the default. Movement about one axis only (sit-to-stands)
+/// shows none of the offsets: the sensors' headings are then trusted.
+/// Everything is tracked for drift from here on
+/// ([`crate::kinematics::heading`]).
 fn fit_movement(
     window: &StillWindow,
     movement: &[SensorFrame],
     declared: Option<f64>,
+    offsets: &[Quat; 7],
 ) -> Result<MovementFit, CalibrationError> {
     let mut sensor_heading = [0.0; 7];
-    let mut h = Vector3::zeros();
     let mut warnings = Vec::new();
+    let mut legs = Vec::new();
     let knees = [Side::Left, Side::Right].map(|side| {
         let [thigh, shank, foot] = leg(side);
         let observed = heading_offset(movement, thigh, shank);
@@ -228,34 +240,21 @@ fn fit_movement(
         let knee = observed.unwrap_or(0.0);
         let (fit, axes) = knee_fit(window, movement, side, knee);
         // The ankle's offset from its gravity-only axes, where the movement
-        // shows the knee's (planar movement shows neither); under
-        // MIN_ANKLE_OFFSET_DEG it is within the estimate's bias (the
-        // ankle's secondary motions), and taken as none.
+        // shows the knee's (planar movement shows neither).
         let ankle = observed
             .and_then(|_| gravity_offset(window, movement, shank, foot))
-            .filter(|d| d.abs() >= MIN_ANKLE_OFFSET_DEG.to_radians())
             .unwrap_or(0.0);
+        sensor_heading[shank.index()] = knee;
+        sensor_heading[foot.index()] = knee + ankle;
         if fit.used {
-            sensor_heading[shank.index()] = knee;
-            sensor_heading[foot.index()] = knee + ankle;
-            let mut leg_h = axes[0] + axes[1];
-            // Independent headings (6-D fusion): each leg's sensors turn so
-            // that the leg's knee axes point where the declared pelvis axis
-            // says the body's right is (a leg's own axes carry a few
-            // degrees of bias, so this is only for headings that disagree).
-            if let Some(d) = declared {
-                let own = leg_h.x.atan2(-leg_h.y);
-                let turn = wrap_pi(d - own);
-                for s in [thigh, shank, foot] {
-                    sensor_heading[s.index()] += turn;
-                }
-                leg_h = elementary(Axis::Z, turn) * leg_h;
-            }
-            h += leg_h;
+            legs.push((side, axes[0] + axes[1], observed.is_some()));
         }
         fit
     });
-    if knees.iter().all(|k| !k.used) || h.norm() < 1e-9 {
+    // The legs' sum in their own frames: the body's right where the
+    // sensors' headings agree, the guess for the pelvis otherwise.
+    let own: Vector3<f64> = legs.iter().map(|l| l.1).sum();
+    if legs.is_empty() || own.norm() < 1e-9 {
         let best = knees
             .iter()
             .max_by(|a, b| a.cycles.cmp(&b.cycles))
@@ -266,13 +265,43 @@ fn fit_movement(
             excitation: best.excitation,
         });
     }
-    // Segment Z in G for heading ψ0 is q_z(ψ0)·(−e_y) = (sin ψ0, −cos ψ0, 0).
+    // The pelvis at the N-pose for that heading, and each segment there.
+    let b0 = body_frame(declared.unwrap_or_else(|| az(&own)));
+    let mut h = Vector3::zeros();
+    for (side, leg_h, shows_offsets) in legs {
+        let [thigh, shank, foot] = leg(side);
+        // Independent headings start from the turn that points the leg's
+        // knees where the declared axis says.
+        let start = declared.map_or(0.0, |d| wrap_pi(d - az(&leg_h)));
+        let frames = [Segment::Pelvis, thigh].map(|s| b0 * offsets[s.index()]);
+        let linked = declared.is_some() && shows_offsets;
+        let hip = linked
+            .then(|| hip_offset(window, movement, thigh, frames, start))
+            .flatten();
+        if linked && hip.is_none() {
+            warnings.push(format!(
+                "the {} hip flexed too little to show the leg's heading relative to the pelvis sensor's: the declared pelvis axis sets it",
+                side.name()
+            ));
+        }
+        let turn = hip.unwrap_or(start);
+        for s in [thigh, shank, foot] {
+            sensor_heading[s.index()] += turn;
+        }
+        h += elementary(Axis::Z, turn) * leg_h;
+    }
     Ok(MovementFit {
-        heading: h.x.atan2(-h.y),
+        heading: az(&h),
         knees,
         sensor_heading,
         warnings,
     })
+}
+
+/// The heading `ψ0` whose segment Z is along `h` (horizontal, in G):
+/// segment Z for `ψ0` is `q_z(ψ0)·(−e_y) = (sin ψ0, −cos ψ0, 0)`.
+fn az(h: &Vector3<f64>) -> f64 {
+    h.x.atan2(-h.y)
 }
 
 #[cfg(test)]
@@ -383,6 +412,48 @@ mod tests {
                     .unwrap();
             for (name, d) in [("svd", svd), ("gravity", gravity)] {
                 assert!(wrap(d + offset).abs() < 1e-6, "{name}: {d} for {offset}");
+            }
+        }
+    }
+
+    #[test]
+    fn a_legs_heading_offset_to_the_pelvis_is_found_exactly() {
+        use crate::kinematics::calibration::hinge::hip_offset;
+        for (seed, offset) in [(9, 0.3), (10, -1.2), (11, 2.9)] {
+            let (mut frames, mounts) = ideal_hinges(-0.4, seed);
+            // The left leg's three sensors believe north is elsewhere.
+            for f in &mut frames {
+                for s in [Segment::LeftThigh, Segment::LeftShank, Segment::LeftFoot] {
+                    let q = &mut f.orientations[s.index()];
+                    *q = q.map(|q| elementary(Axis::Z, offset) * q);
+                }
+            }
+            let window = still_means(&frames[..100], &options()).unwrap();
+            let b0 = body_frame(-0.4);
+            // From a first guess 10° off.
+            let start = -offset + 10f64.to_radians();
+            let d =
+                hip_offset(&window, &frames[100..], Segment::LeftThigh, [b0, b0], start).unwrap();
+            assert!(wrap(d + offset).abs() < 1e-6, "{d} for {offset}");
+            // The calibration puts the two legs in one frame: the left's
+            // sensors turn by the offset against the right's, up to the
+            // second order of the pelvis's tilt (0.1 rad) times the error
+            // of the pelvis's heading, taken half-way between the legs'
+            // (offset/2): 0.1² × 0.15 rad is 1.5e-3 rad. (Offsets as large
+            // as a magnetometer's disagreement, not 6-D fusion's.)
+            // With independent headings the calibration links the legs
+            // through the hips, and with the declared pelvis axis right
+            // every segment's frame is its mount.
+            let forward = mounts[Segment::Pelvis.index()] * Vector3::x();
+            let declared = CalibrationOptions {
+                independent_headings: true,
+                pelvis_forward_axis: crate::kinematics::ForwardAxis::from_vector(forward).unwrap(),
+                ..options()
+            };
+            let cal = Calibration::compute(&frames, &declared).unwrap();
+            for s in SEGMENTS {
+                let got = cal.sensor_to_segment[s.index()];
+                assert!(got.angle_to(&mounts[s.index()]) < 1e-6, "{s}");
             }
         }
     }
