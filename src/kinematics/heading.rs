@@ -28,6 +28,7 @@ use super::Quat;
 use super::angles::SensorFrame;
 use super::rotation::{Axis, elementary};
 use super::skeleton::Joint;
+use super::turn_rate::{Probes, TIME_SLACK_S};
 use nalgebra::Vector3;
 use std::f64::consts::{PI, TAU};
 
@@ -154,52 +155,6 @@ struct Track {
     out: JointHeading,
 }
 
-/// A sensor's turn rate is measured over this long, seconds.
-const PROBE_S: f64 = 0.25;
-/// Time stamps rounded to microseconds (as on the wire) must take the same
-/// decisions as exact ones: intervals this much short still count.
-const TIME_SLACK_S: f64 = 1e-3;
-
-/// A sensor's recent orientation, for its turn rate.
-#[derive(Clone, Copy, Debug)]
-struct Probe {
-    q: Quat,
-    t: f64,
-    rate: f64,
-}
-
-/// Every sensor's turn rate, from its orientation a quarter second ago.
-#[derive(Clone, Copy, Debug, Default)]
-struct Probes([Option<Probe>; 7]);
-
-impl Probes {
-    fn observe(&mut self, t: f64, frame: &SensorFrame) {
-        for (p, q) in self.0.iter_mut().zip(&frame.orientations) {
-            let Some(q) = *q else { continue };
-            match p {
-                Some(p) if t - p.t >= PROBE_S - TIME_SLACK_S || t < p.t => {
-                    p.rate = if t > p.t {
-                        q.angle_to(&p.q).to_degrees() / (t - p.t)
-                    } else {
-                        0.0
-                    };
-                    p.q = q;
-                    p.t = t;
-                }
-                Some(_) => {}
-                None => *p = Some(Probe { q, t, rate: 0.0 }),
-            }
-        }
-    }
-
-    /// Whether both segments of `joint` turn faster than `limit` °/s.
-    fn moving(&self, joint: Joint, limit: f64) -> bool {
-        [joint.parent(), joint.child()]
-            .iter()
-            .all(|s| self.0[s.index()].is_some_and(|p| p.rate >= limit))
-    }
-}
-
 /// `(w sin d, w cos d)` of one joint in one frame: the cross and dot
 /// products of the horizontal parts of the two segments' Z axes.
 #[inline]
@@ -284,6 +239,32 @@ impl HeadingTracker {
             next_update: f64::NEG_INFINITY,
             reported: None,
         }
+    }
+
+    /// A tracker that goes on from `joints`, the states a stream of the
+    /// same calibration last reported (a resumed session): each joint's
+    /// long and short windows start at its offset then, with the
+    /// calibration's weight, and a joint that was tracking tracks on
+    /// without a new startup.
+    pub fn resume(mut self, joints: &[JointHeading; 6]) -> HeadingTracker {
+        for j in Joint::ALL {
+            let (pi, ci) = (j.parent().index(), j.child().index());
+            let was = joints[j.index()];
+            let cal = self.model.sensor_heading_rad[ci] - self.model.sensor_heading_rad[pi];
+            let angle = self.model.anchor_rad(j) + was.offset_deg.to_radians() - cal;
+            let track = &mut self.tracks[j.index()];
+            let weight = track.long.s.hypot(track.long.c);
+            track.long = Sums {
+                s: weight * angle.sin(),
+                c: weight * angle.cos(),
+            };
+            track.short = track.long;
+            track.out = was;
+            if was.state == HeadingState::Tracking {
+                track.seen_s = self.settings.long_s;
+            }
+        }
+        self
     }
 
     /// Every joint's state, in [`Joint::ALL`] order.

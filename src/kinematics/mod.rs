@@ -21,7 +21,7 @@
 //!   method (the seed's N-pose, §3.1).
 //! - [`solver`]: alignment and joint angles per frame (seed §3.2).
 //! - [`heading`]: per-joint heading correction while streaming, for
-//!   walking calibrations.
+//!   walking calibrations (with `turn_rate`, each sensor's turn rate).
 //! - [`metrics`]: RMSE and CMC (seed eqs. 15–19).
 
 pub mod angles;
@@ -34,6 +34,7 @@ pub mod rotation;
 pub mod skeleton;
 pub mod solver;
 pub mod stats;
+mod turn_rate;
 
 pub use angles::{FrameAngles, JointAngles, SensorFrame};
 pub use calibration::{

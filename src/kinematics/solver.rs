@@ -130,6 +130,16 @@ impl StreamSolver {
         }
     }
 
+    /// The solver of a resumed stream: heading correction goes on from the
+    /// joints' last saved states (see [`HeadingTracker::resume`]).
+    pub fn resumed(calibration: &Calibration, joints: Option<&[JointHeading; 6]>) -> StreamSolver {
+        let mut solver = StreamSolver::new(calibration);
+        if let Some(joints) = joints {
+            solver.heading = solver.heading.map(|h| h.resume(joints));
+        }
+        solver
+    }
+
     pub fn solver(&self) -> &Solver {
         &self.solver
     }

@@ -216,7 +216,8 @@ async fn resume(
     record.status = SessionStatus::Open;
     record.ended_at_us = None;
     record.lease_expires_us = now_us() + store.lease().duration.as_micros() as i64;
-    Ok((record, StreamSolver::new(&cal.calibration)))
+    let solver = StreamSolver::resumed(&cal.calibration, record.state.heading.as_ref());
+    Ok((record, solver))
 }
 
 #[cfg(test)]

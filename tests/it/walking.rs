@@ -462,3 +462,51 @@ fn heading_offsets_at_calibration_are_corrected() {
         }
     }
 }
+
+/// A resumed stream's heading correction goes on from the joints' last
+/// saved states: after the resume its angles are the uninterrupted
+/// stream's, where a tracker started afresh from the calibration is
+/// degrees off until it has relearnt eight minutes of drift.
+#[test]
+fn a_resumed_stream_keeps_its_heading_correction() {
+    use gaitq::kinematics::{Calibration, StreamSolver};
+    use gaitq::model::AngleSeries;
+    let sim = simulate(&ten_minutes(SimOptions {
+        mag_drift_deg_per_min: 0.5,
+        seed: 3,
+        ..SimOptions::default()
+    }));
+    let rec = &sim.recording;
+    let (window, options) = walking_window(rec, NPOSE_S, WALK_S, &CalibrationOptions::default());
+    let cal = Calibration::compute(&rec.frames[window.frames(rec)], &options).unwrap();
+    let cut = 480 * 60;
+    let mut whole = StreamSolver::new(&cal);
+    for i in 0..cut {
+        whole.solve(rec.times[i], &rec.frames[i]);
+    }
+    let saved = whole.heading().expect("tracked");
+    let mut resumed = StreamSolver::resumed(&cal, Some(&saved));
+    let mut fresh = StreamSolver::new(&cal);
+    let after = cut..cut + 5 * 60;
+    let angles = |s: &mut StreamSolver| AngleSeries {
+        times: rec.times[after.clone()].to_vec(),
+        frames: after
+            .clone()
+            .map(|i| s.solve(rec.times[i], &rec.frames[i]).1)
+            .collect(),
+    };
+    let truth = AngleSeries {
+        times: sim.truth.times[after.clone()].to_vec(),
+        frames: sim.truth.frames[after.clone()].to_vec(),
+    };
+    let (w, r, f) = (
+        worst_rmse(&truth, &angles(&mut whole)),
+        worst_rmse(&truth, &angles(&mut resumed)),
+        worst_rmse(&truth, &angles(&mut fresh)),
+    );
+    eprintln!(
+        "5 s after a resume at 8 min: uninterrupted {w:.2}°, resumed {r:.2}°, afresh {f:.2}°"
+    );
+    assert!(r <= w + 0.05, "resumed {r:.2}° against {w:.2}°");
+    assert!(f >= w + 1.0, "a fresh tracker must be off here: {f:.2}°");
+}
