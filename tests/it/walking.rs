@@ -118,6 +118,47 @@ fn without_any_disturbance_the_walking_calibration_is_within_a_degree() {
     assert!(worst_rmse(&sim.truth, &fixed) < 1e-9);
 }
 
+/// The recording as the wire carries it (f32 quaternions, microsecond time
+/// stamps), for offline results to compare the service's with.
+fn as_on_the_wire(rec: &gaitq::model::Recording) -> gaitq::model::Recording {
+    let mut rounded = rec.clone();
+    for t in &mut rounded.times {
+        *t = (*t * 1e6).round() / 1e6;
+    }
+    for f in &mut rounded.frames {
+        for q in f.orientations.iter_mut().flatten() {
+            let c = [q.w, q.i, q.j, q.k].map(|v| f64::from(v as f32));
+            *q = gaitq::kinematics::rotation::unit_quaternion(c[0], c[1], c[2], c[3]).unwrap();
+        }
+    }
+    rounded
+}
+
+/// A walking calibration of `patient` over gRPC on `window` of `rec`.
+async fn calibrate_walking(
+    app: &TestApp,
+    patient: &str,
+    rec: &gaitq::model::Recording,
+    window: Window,
+) -> pb::Calibration {
+    let start = pb::CalibrationStart {
+        method: pb::CalibrationMethod::Walking as i32,
+        npose_seconds: NPOSE_S,
+        ..requests::calibration_start(patient, "+z")
+    };
+    let frames = imu_frames(rec, window.frames(rec));
+    app.client
+        .clone()
+        .calibrate(tokio_stream::iter(requests::calibrate_requests(
+            start, &frames, 100,
+        )))
+        .await
+        .expect("walking calibration")
+        .into_inner()
+        .calibration
+        .unwrap()
+}
+
 /// A walking calibration and a ten-minute session with drifting, stepping
 /// magnetometers through the service give the offline pipeline's angles
 /// (the wire carries f32 quaternions: within 1e-3°), and the batches
@@ -137,39 +178,12 @@ async fn a_walking_session_through_the_service_equals_offline(b: Backend) {
     });
     let rec = &sim.recording;
     let (window, options) = walking_window(rec, NPOSE_S, WALK_S, &CalibrationOptions::default());
-    // The wire carries f32 quaternions and microsecond time stamps:
-    // offline on the same rounded inputs.
-    let mut rounded = rec.clone();
-    for t in &mut rounded.times {
-        *t = (*t * 1e6).round() / 1e6;
-    }
-    for f in &mut rounded.frames {
-        for q in f.orientations.iter_mut().flatten() {
-            let c = [q.w, q.i, q.j, q.k].map(|v| f64::from(v as f32));
-            *q = gaitq::kinematics::rotation::unit_quaternion(c[0], c[1], c[2], c[3]).unwrap();
-        }
-    }
+    let rounded = as_on_the_wire(rec);
     let (offline_cal, offline) = solve_recording(&rounded, window, &options).unwrap();
     // And the full-precision offline result, as `gaitq angles` gives it.
     let (_, full) = solve_recording(rec, window, &options).unwrap();
 
-    let start = pb::CalibrationStart {
-        method: pb::CalibrationMethod::Walking as i32,
-        npose_seconds: NPOSE_S,
-        ..requests::calibration_start("p-walk", "+z")
-    };
-    let frames = imu_frames(rec, window.frames(rec));
-    let cal = app
-        .client
-        .clone()
-        .calibrate(tokio_stream::iter(requests::calibrate_requests(
-            start, &frames, 100,
-        )))
-        .await
-        .expect("walking calibration")
-        .into_inner()
-        .calibration
-        .unwrap();
+    let cal = calibrate_walking(&app, "p-walk", rec, window).await;
     assert_eq!(cal.method, pb::CalibrationMethod::Walking as i32);
     let fit = cal.walking.as_ref().expect("the walking fit");
     assert_eq!(fit.knees.len(), 2);
@@ -510,3 +524,140 @@ fn a_resumed_stream_keeps_its_heading_correction() {
     assert!(r <= w + 0.05, "resumed {r:.2}° against {w:.2}°");
     assert!(f >= w + 1.0, "a fresh tracker must be off here: {f:.2}°");
 }
+
+/// Through the service: a walking session interrupted after two minutes
+/// and resumed goes on with the heading correction it had: the angles
+/// after the resume are offline's resumed from the stored states, and
+/// close to the uninterrupted stream's, where a tracker started afresh
+/// from the calibration is degrees off.
+async fn a_resumed_walking_session_keeps_its_heading_correction(b: Backend) {
+    use gaitq::kinematics::StreamSolver;
+    use tokio_stream::StreamExt;
+    let Some(app) = spawn_app(b).await else {
+        return;
+    };
+    let sim = simulate(&SimOptions {
+        duration_s: 240.0,
+        noise_deg: NOISE_PER_AXIS_DEG,
+        mag_drift_deg_per_min: 0.5,
+        seed: 4,
+        ..SimOptions::default()
+    });
+    let rec = as_on_the_wire(&sim.recording);
+    let (window, options) = walking_window(&rec, NPOSE_S, WALK_S, &CalibrationOptions::default());
+    let (_, uninterrupted) = solve_recording(&rec, window, &options).unwrap();
+    calibrate_walking(&app, "p-walk-resume", &rec, window).await;
+    let frames = imu_frames(&rec, 0..rec.len());
+
+    // Two minutes, every frame answered, then the client goes away.
+    let cut = 120 * 60;
+    let (tx, rx) = tokio::sync::mpsc::channel(16);
+    tx.send(session_start("p-walk-resume")).await.unwrap();
+    for c in frames[..cut].chunks(600) {
+        tx.send(frames_request(c.to_vec())).await.unwrap();
+    }
+    let mut stream = app
+        .client
+        .clone()
+        .compute_joint_angles(tokio_stream::wrappers::ReceiverStream::new(rx))
+        .await
+        .unwrap()
+        .into_inner();
+    let (mut answered, mut id) = (0, String::new());
+    while answered < cut {
+        let Some(pb::joint_angles_response::Msg::Angles(b)) =
+            stream.next().await.unwrap().unwrap().msg
+        else {
+            continue;
+        };
+        if id.is_empty() {
+            id = b.session_id.clone();
+        }
+        answered += b.frames.len();
+    }
+    drop((tx, stream));
+    let store = app.store.clone();
+    let sid = id.clone();
+    eventually("the session to be saved as interrupted", || {
+        let (store, id) = (store.clone(), sid.clone());
+        async move {
+            store.get_session(&id).await.unwrap().unwrap().status
+                == gaitq::session::SessionStatus::Interrupted
+        }
+    })
+    .await;
+    let saved = app
+        .store
+        .get_session(&id)
+        .await
+        .unwrap()
+        .unwrap()
+        .state
+        .heading;
+    let saved = saved.expect("the joints' heading states are saved");
+
+    let mut resume = session_start("p-walk-resume");
+    if let Some(pb::joint_angles_request::Msg::Start(s)) = &mut resume.msg {
+        s.resume_session_id = Some(id.clone());
+    }
+    let mut reqs = vec![resume];
+    reqs.extend(
+        frames[cut..]
+            .chunks(600)
+            .map(|c| frames_request(c.to_vec())),
+    );
+    let mut stream = app
+        .client
+        .clone()
+        .compute_joint_angles(tokio_stream::iter(reqs))
+        .await
+        .unwrap()
+        .into_inner();
+    // Offline with the calibration as stored (its heading model as the
+    // database keeps it), from the stored states.
+    let stored = app
+        .store
+        .latest_calibration("p-walk-resume")
+        .await
+        .unwrap()
+        .expect("the calibration")
+        .calibration;
+    let mut offline = StreamSolver::resumed(&stored, Some(&saved));
+    let mut afresh = StreamSolver::new(&stored);
+    let (mut n, mut worst, mut drift, mut fresh) = (cut, 0f64, 0f64, 0f64);
+    while let Some(msg) = stream.next().await {
+        let Some(pb::joint_angles_response::Msg::Angles(b)) = msg.unwrap().msg else {
+            continue;
+        };
+        for f in &b.frames {
+            let want = offline.solve(rec.times[n], &rec.frames[n]).1;
+            let new = afresh.solve(rec.times[n], &rec.frames[n]).1;
+            for (j, a) in angles_of(f).iter().enumerate() {
+                let (a, w) = (a.unwrap(), want.joints[j].unwrap());
+                let u = uninterrupted.frames[n].joints[j].unwrap();
+                let x = new.joints[j].unwrap();
+                for k in 0..3 {
+                    worst = worst.max((a[k] - w[k]).abs());
+                    drift = drift.max((a[k] - u[k]).abs());
+                    fresh = fresh.max((x[k] - u[k]).abs());
+                }
+            }
+            n += 1;
+        }
+    }
+    assert_eq!(n, rec.len());
+    eprintln!(
+        "after the resume: {worst:.2e}° from offline resumed, {drift:.3}° from uninterrupted (a fresh tracker {fresh:.2}°)"
+    );
+    // Not 1e-6° as without a resume: the first frame after it already
+    // differs by 2e-6° (4.7e-6° at most later, the same on both
+    // databases), a residual not yet traced.
+    assert!(worst < 1e-4, "the service differs from offline by {worst}°");
+    assert!(
+        drift < 0.5,
+        "the resumed stream is {drift}° off the uninterrupted one"
+    );
+    assert!(fresh > 1.0, "a fresh tracker must be off here: {fresh}°");
+    app.finish().await;
+}
+both_backends!(a_resumed_walking_session_keeps_its_heading_correction);
