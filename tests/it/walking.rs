@@ -546,19 +546,24 @@ async fn a_resumed_walking_session_keeps_its_heading_correction(b: Backend) {
     let rec = as_on_the_wire(&sim.recording);
     let (window, options) = walking_window(&rec, NPOSE_S, WALK_S, &CalibrationOptions::default());
     let (_, uninterrupted) = solve_recording(&rec, window, &options).unwrap();
-    calibrate_walking(&app, "p-walk-resume", &rec, window).await;
-    let frames = imu_frames(&rec, 0..rec.len());
+    // The wire gets the full-precision recording (rounded once, as the
+    // offline `rec` is).
+    calibrate_walking(&app, "p-walk-resume", &sim.recording, window).await;
+    let frames = imu_frames(&sim.recording, 0..rec.len());
 
-    // Two minutes, every frame answered, then the client goes away.
+    // Two minutes, every frame answered, then the connection fails.
     let cut = 120 * 60;
     let (tx, rx) = tokio::sync::mpsc::channel(16);
     tx.send(session_start("p-walk-resume")).await.unwrap();
     for c in frames[..cut].chunks(600) {
         tx.send(frames_request(c.to_vec())).await.unwrap();
     }
-    let mut stream = app
-        .client
-        .clone()
+    // Through a proxy to cut, as a network failure would: a client that
+    // only closed its side would have the session completed.
+    let proxy = Proxy::start(app.addr).await;
+    let mut stream = proxy
+        .client()
+        .await
         .compute_joint_angles(tokio_stream::wrappers::ReceiverStream::new(rx))
         .await
         .unwrap()
@@ -575,6 +580,7 @@ async fn a_resumed_walking_session_keeps_its_heading_correction(b: Backend) {
         }
         answered += b.frames.len();
     }
+    proxy.cut();
     drop((tx, stream));
     let store = app.store.clone();
     let sid = id.clone();
@@ -649,10 +655,7 @@ async fn a_resumed_walking_session_keeps_its_heading_correction(b: Backend) {
     eprintln!(
         "after the resume: {worst:.2e}° from offline resumed, {drift:.3}° from uninterrupted (a fresh tracker {fresh:.2}°)"
     );
-    // Not 1e-6° as without a resume: the first frame after it already
-    // differs by 2e-6° (4.7e-6° at most later, the same on both
-    // databases), a residual not yet traced.
-    assert!(worst < 1e-4, "the service differs from offline by {worst}°");
+    assert!(worst < 1e-6, "the service differs from offline by {worst}°");
     assert!(
         drift < 0.5,
         "the resumed stream is {drift}° off the uninterrupted one"
