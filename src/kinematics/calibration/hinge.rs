@@ -47,6 +47,20 @@ pub(super) fn leg(side: Side) -> [Segment; 3] {
     }
 }
 
+/// The orientations of `parent` and `child` in every frame that has both.
+fn pairs(
+    movement: &[SensorFrame],
+    parent: Segment,
+    child: Segment,
+) -> impl Iterator<Item = (Quat, Quat)> + '_ {
+    movement.iter().filter_map(move |f| {
+        Some((
+            f.orientations[parent.index()]?,
+            f.orientations[child.index()]?,
+        ))
+    })
+}
+
 /// The heading offset `δ` that brings the child sensor's global frame into
 /// the parent's (`q_z(δ) ⊗ q_GS,child`): the `δ` whose
 /// `S(δ) = Σ R_pᵀ q_z(δ) R_c = S0 + sin δ·S1 + (1 − cos δ)·S2` has the
@@ -64,13 +78,7 @@ pub(super) fn heading_offset(
     let k2 = k * k;
     let (mut s0, mut s1, mut s2) = (Matrix3::zeros(), Matrix3::zeros(), Matrix3::zeros());
     let mut n = 0;
-    for f in movement {
-        let (Some(qp), Some(qc)) = (
-            f.orientations[parent.index()],
-            f.orientations[child.index()],
-        ) else {
-            continue;
-        };
+    for (qp, qc) in pairs(movement, parent, child) {
         let rp = qp.to_rotation_matrix().matrix().transpose();
         let rc = *qc.to_rotation_matrix().matrix();
         s0 += rp * rc;
@@ -128,20 +136,18 @@ pub(super) fn hip_offset(
 ) -> Option<f64> {
     let p_sb = window.means[Segment::Pelvis.index()].inverse() * pelvis_b;
     let t_npose = window.means[thigh.index()].inverse();
+    // Per frame the pelvis segment's inverse and the thigh sensor's turn
+    // since the N-pose, which no candidate turn changes.
+    let frames: Vec<(Quat, Quat)> = pairs(movement, Segment::Pelvis, thigh)
+        .map(|(qp, qt)| ((qp * p_sb).inverse(), qt * t_npose))
+        .collect();
     // The slope of adduction on flexion with the thigh's frame turned `d`.
     let slope = |d: f64| -> Option<f64> {
         let (turn, back) = (elementary(Axis::Z, d), elementary(Axis::Z, -d));
+        let to_thigh = back * thigh_b;
         let (mut n, mut sf, mut sa, mut sff, mut sfa) = (0.0, 0.0, 0.0, 0.0, 0.0);
-        for f in movement {
-            let (Some(qp), Some(qt)) = (
-                f.orientations[Segment::Pelvis.index()],
-                f.orientations[thigh.index()],
-            ) else {
-                continue;
-            };
-            let seg_p = qp * p_sb;
-            let seg_t = turn * qt * t_npose * back * thigh_b;
-            let [flex, add, _] = factor_zxy(&(seg_p.inverse() * seg_t));
+        for (pelvis_inv, since) in &frames {
+            let [flex, add, _] = factor_zxy(&(pelvis_inv * turn * since * to_thigh));
             n += 1.0;
             sf += flex;
             sa += add;
@@ -187,17 +193,10 @@ pub(super) fn knee_fit(
         Side::Left => (Segment::LeftThigh, Segment::LeftShank),
         Side::Right => (Segment::RightThigh, Segment::RightShank),
     };
-    let pairs = || {
-        movement.iter().filter_map(move |f| {
-            Some((
-                f.orientations[thigh.index()]?,
-                turn * f.orientations[shank.index()]?,
-            ))
-        })
-    };
+    let both = || pairs(movement, thigh, shank).map(move |(qt, qs)| (qt, turn * qs));
     let mut s = Matrix3::zeros();
     let mut n = 0usize;
-    for (qt, qs) in pairs() {
+    for (qt, qs) in both() {
         s += qt.to_rotation_matrix().matrix().transpose() * qs.to_rotation_matrix().matrix();
         n += 1;
     }
@@ -232,9 +231,7 @@ pub(super) fn knee_fit(
         let sign = if d.w < 0.0 { -1.0 } else { 1.0 };
         2.0 * (sign * d.imag().dot(j)).atan2(sign * d.w)
     };
-    let positive = pairs()
-        .filter(|&(qt, qs)| twist(qt, qs, &j_t) > 0.0)
-        .count();
+    let positive = both().filter(|&(qt, qs)| twist(qt, qs, &j_t) > 0.0).count();
     if 2 * positive > n {
         j_t = -j_t;
         j_s = -j_s;
@@ -245,7 +242,7 @@ pub(super) fn knee_fit(
         0.5 * CYCLE_FLEXION_DEG.to_radians(),
     );
     let mut armed = true;
-    for (qt, qs) in pairs() {
+    for (qt, qs) in both() {
         let flexion = -twist(qt, qs, &j_t);
         if armed && flexion > up {
             fit.cycles += 1;
@@ -287,16 +284,11 @@ fn axis_offset(
     child_axis: &Vector3<f64>,
 ) -> Option<f64> {
     let (mut s, mut c, mut n) = (0.0, 0.0, 0usize);
-    for f in movement {
-        if let (Some(qp), Some(qc)) = (
-            f.orientations[parent.index()],
-            f.orientations[child.index()],
-        ) {
-            let (ws, wc) = constraint(&qp, parent_axis, &qc, child_axis);
-            s += ws;
-            c += wc;
-            n += 1;
-        }
+    for (qp, qc) in pairs(movement, parent, child) {
+        let (ws, wc) = constraint(&qp, parent_axis, &qc, child_axis);
+        s += ws;
+        c += wc;
+        n += 1;
     }
     (n > 0 && s.hypot(c) / (n as f64) > 0.5).then(|| s.atan2(c))
 }
@@ -321,13 +313,7 @@ pub(super) fn gravity_offset(
     // Each segment must tilt: a segment whose up direction stays put (a
     // foot flat on the floor through sit-to-stands) leaves its axis free.
     let (mut sum_p, mut sum_c, mut n) = (Vector3::zeros(), Vector3::zeros(), 0usize);
-    for f in movement {
-        let (Some(qp), Some(qc)) = (
-            f.orientations[parent.index()],
-            f.orientations[child.index()],
-        ) else {
-            continue;
-        };
+    for (qp, qc) in pairs(movement, parent, child) {
         let (up, uc) = (qp.inverse() * Vector3::z(), qc.inverse() * Vector3::z());
         let v = Vector6::new(up.x, up.y, up.z, -uc.x, -uc.y, -uc.z);
         m += v * v.transpose();
