@@ -4,6 +4,7 @@
 
 use gaitq::grpc::client::ReplayOptions;
 use gaitq::grpc::pb::gait_service_client::GaitServiceClient;
+use gaitq::grpc::pb::joint_angles_response::Msg;
 use gaitq::grpc::{self, ServeError, ServerConfig, pb, requests};
 use gaitq::model::Recording;
 use gaitq::storage::{DatabaseUrl, Store};
@@ -11,6 +12,7 @@ use std::io::Write;
 use std::sync::Once;
 use tokio::sync::oneshot;
 use tokio::task::JoinHandle;
+use tokio_stream::StreamExt;
 use tonic::transport::Channel;
 
 pub use gaitq::storage::Backend;
@@ -371,4 +373,60 @@ pub fn angles_of(f: &pb::AngleFrame) -> [Option<[f64; 3]>; 6] {
         j.as_ref()
             .map(|a| [a.flexion, a.adduction, a.internal_rotation])
     })
+}
+
+/// Runs a whole session: start, the batches, half-close. Returns the
+/// angle batches and the summary.
+pub async fn run_session(
+    app: &TestApp,
+    start: pb::JointAnglesRequest,
+    batches: Vec<Vec<pb::ImuFrame>>,
+) -> Result<(Vec<pb::AngleBatch>, pb::SessionSummary), tonic::Status> {
+    let mut reqs = vec![start];
+    reqs.extend(batches.into_iter().map(frames_request));
+    let mut stream = app
+        .client
+        .clone()
+        .compute_joint_angles(tokio_stream::iter(reqs))
+        .await?
+        .into_inner();
+    let mut batches = Vec::new();
+    while let Some(msg) = stream.next().await {
+        match msg?.msg {
+            Some(Msg::Angles(b)) => batches.push(b),
+            Some(Msg::Summary(s)) => {
+                assert!(stream.next().await.is_none(), "nothing after the summary");
+                return Ok((batches, s));
+            }
+            None => panic!("empty response"),
+        }
+    }
+    panic!("the stream ended without a summary");
+}
+
+/// Opens a session stream on `client` with `start`; the test sends the
+/// rest and may drop or cut it.
+pub async fn open_stream_on(
+    mut client: GaitServiceClient<Channel>,
+    start: pb::JointAnglesRequest,
+) -> (
+    tokio::sync::mpsc::Sender<pb::JointAnglesRequest>,
+    tonic::Streaming<pb::JointAnglesResponse>,
+) {
+    let (tx, rx) = tokio::sync::mpsc::channel(8);
+    tx.send(start).await.unwrap();
+    let stream = client
+        .compute_joint_angles(tokio_stream::wrappers::ReceiverStream::new(rx))
+        .await
+        .unwrap()
+        .into_inner();
+    (tx, stream)
+}
+
+/// The next response, which must be an angle batch.
+pub async fn next_batch(stream: &mut tonic::Streaming<pb::JointAnglesResponse>) -> pb::AngleBatch {
+    match stream.next().await.unwrap().unwrap().msg {
+        Some(Msg::Angles(b)) => b,
+        other => panic!("expected angles, got {other:?}"),
+    }
 }

@@ -11,40 +11,10 @@ use gaitq::session::SessionStatus;
 use std::time::Duration;
 use tokio::sync::mpsc;
 use tokio_stream::StreamExt;
-use tokio_stream::wrappers::ReceiverStream;
 use tonic::Code;
 use tonic_health::pb::health_check_response::ServingStatus;
 
 const FIXTURE: &str = "synthetic/gait_noisefree.csv";
-
-/// Runs a whole session: start, the batches, half-close. Returns the
-/// angle batches and the summary.
-async fn run_session(
-    app: &TestApp,
-    start: pb::JointAnglesRequest,
-    batches: Vec<Vec<pb::ImuFrame>>,
-) -> Result<(Vec<pb::AngleBatch>, pb::SessionSummary), tonic::Status> {
-    let mut reqs = vec![start];
-    reqs.extend(batches.into_iter().map(frames_request));
-    let mut stream = app
-        .client
-        .clone()
-        .compute_joint_angles(tokio_stream::iter(reqs))
-        .await?
-        .into_inner();
-    let mut batches = Vec::new();
-    while let Some(msg) = stream.next().await {
-        match msg?.msg {
-            Some(Out::Angles(b)) => batches.push(b),
-            Some(Out::Summary(s)) => {
-                assert!(stream.next().await.is_none(), "nothing after the summary");
-                return Ok((batches, s));
-            }
-            None => panic!("empty response"),
-        }
-    }
-    panic!("the stream ended without a summary");
-}
 
 async fn calibration_is_stored_and_read_back(b: Backend) {
     let Some(app) = spawn_app(b).await else {
@@ -516,30 +486,6 @@ async fn open_stream(
     tonic::Streaming<pb::JointAnglesResponse>,
 ) {
     open_stream_on(app.client.clone(), start).await
-}
-
-async fn open_stream_on(
-    mut client: pb::gait_service_client::GaitServiceClient<tonic::transport::Channel>,
-    start: pb::JointAnglesRequest,
-) -> (
-    mpsc::Sender<pb::JointAnglesRequest>,
-    tonic::Streaming<pb::JointAnglesResponse>,
-) {
-    let (tx, rx) = mpsc::channel(8);
-    tx.send(start).await.unwrap();
-    let stream = client
-        .compute_joint_angles(ReceiverStream::new(rx))
-        .await
-        .unwrap()
-        .into_inner();
-    (tx, stream)
-}
-
-async fn next_batch(stream: &mut tonic::Streaming<pb::JointAnglesResponse>) -> pb::AngleBatch {
-    match stream.next().await.unwrap().unwrap().msg {
-        Some(Out::Angles(b)) => b,
-        other => panic!("expected angles, got {other:?}"),
-    }
 }
 
 async fn a_client_that_disconnects_leaves_an_interrupted_session(b: Backend) {

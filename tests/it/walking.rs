@@ -197,31 +197,16 @@ async fn a_walking_session_through_the_service_equals_offline(b: Backend) {
     );
     assert!((cal.heading_deg - offline_cal.heading_rad.to_degrees()).abs() < 1e-3);
 
-    let mut reqs = vec![session_start("p-walk")];
-    reqs.extend(
-        imu_frames(rec, 0..rec.len())
-            .chunks(200)
-            .map(|c| frames_request(c.to_vec())),
-    );
-    let mut stream = app
-        .client
-        .clone()
-        .compute_joint_angles(tokio_stream::iter(reqs))
+    let batches: Vec<Vec<pb::ImuFrame>> = imu_frames(rec, 0..rec.len())
+        .chunks(200)
+        .map(<[_]>::to_vec)
+        .collect();
+    let (out, summary) = run_session(&app, session_start("p-walk"), batches)
         .await
-        .unwrap()
-        .into_inner();
+        .unwrap();
     let (mut n, mut reported, mut tracking) = (0usize, 0usize, false);
-    let mut summary = None;
     let (mut worst, mut worst_full) = (0f64, 0f64);
-    while let Some(msg) = tokio_stream::StreamExt::next(&mut stream).await {
-        let batch = match msg.unwrap().msg {
-            Some(pb::joint_angles_response::Msg::Angles(b)) => b,
-            Some(pb::joint_angles_response::Msg::Summary(s)) => {
-                summary = Some(s);
-                continue;
-            }
-            None => continue,
-        };
+    for batch in &out {
         if !batch.heading.is_empty() {
             assert_eq!(batch.heading.len(), 6);
             reported += 1;
@@ -253,7 +238,6 @@ async fn a_walking_session_through_the_service_equals_offline(b: Backend) {
         "the service differs from full-precision offline by {worst_full}°"
     );
     assert!(reported >= 100, "heading states in {reported} batches");
-    let summary = summary.expect("a summary");
     assert_eq!(summary.heading.len(), 6, "the summary's heading states");
     assert!(
         summary
@@ -532,7 +516,6 @@ fn a_resumed_stream_keeps_its_heading_correction() {
 /// from the calibration is degrees off.
 async fn a_resumed_walking_session_keeps_its_heading_correction(b: Backend) {
     use gaitq::kinematics::StreamSolver;
-    use tokio_stream::StreamExt;
     let Some(app) = spawn_app(b).await else {
         return;
     };
@@ -553,33 +536,21 @@ async fn a_resumed_walking_session_keeps_its_heading_correction(b: Backend) {
 
     // Two minutes, every frame answered, then the connection fails.
     let cut = 120 * 60;
-    let (tx, rx) = tokio::sync::mpsc::channel(16);
-    tx.send(session_start("p-walk-resume")).await.unwrap();
-    for c in frames[..cut].chunks(600) {
-        tx.send(frames_request(c.to_vec())).await.unwrap();
-    }
     // Through a proxy to cut, as a network failure would: a client that
     // only closed its side would have the session completed.
     let proxy = Proxy::start(app.addr).await;
-    let mut stream = proxy
-        .client()
-        .await
-        .compute_joint_angles(tokio_stream::wrappers::ReceiverStream::new(rx))
-        .await
-        .unwrap()
-        .into_inner();
+    let (tx, mut stream) =
+        open_stream_on(proxy.client().await, session_start("p-walk-resume")).await;
     let (mut answered, mut id) = (0, String::new());
-    while answered < cut {
-        let Some(pb::joint_angles_response::Msg::Angles(b)) =
-            stream.next().await.unwrap().unwrap().msg
-        else {
-            continue;
-        };
+    for c in frames[..cut].chunks(600) {
+        tx.send(frames_request(c.to_vec())).await.unwrap();
+        let b = next_batch(&mut stream).await;
         if id.is_empty() {
             id = b.session_id.clone();
         }
         answered += b.frames.len();
     }
+    assert_eq!(answered, cut);
     proxy.cut();
     drop((tx, stream));
     let store = app.store.clone();
@@ -606,19 +577,8 @@ async fn a_resumed_walking_session_keeps_its_heading_correction(b: Backend) {
     if let Some(pb::joint_angles_request::Msg::Start(s)) = &mut resume.msg {
         s.resume_session_id = Some(id.clone());
     }
-    let mut reqs = vec![resume];
-    reqs.extend(
-        frames[cut..]
-            .chunks(600)
-            .map(|c| frames_request(c.to_vec())),
-    );
-    let mut stream = app
-        .client
-        .clone()
-        .compute_joint_angles(tokio_stream::iter(reqs))
-        .await
-        .unwrap()
-        .into_inner();
+    let batches: Vec<Vec<pb::ImuFrame>> = frames[cut..].chunks(600).map(<[_]>::to_vec).collect();
+    let (out, _) = run_session(&app, resume, batches).await.unwrap();
     // Offline with the calibration as stored (its heading model as the
     // database keeps it), from the stored states.
     let stored = app
@@ -631,10 +591,7 @@ async fn a_resumed_walking_session_keeps_its_heading_correction(b: Backend) {
     let mut offline = StreamSolver::resumed(&stored, Some(&saved));
     let mut afresh = StreamSolver::new(&stored);
     let (mut n, mut worst, mut drift, mut fresh) = (cut, 0f64, 0f64, 0f64);
-    while let Some(msg) = stream.next().await {
-        let Some(pb::joint_angles_response::Msg::Angles(b)) = msg.unwrap().msg else {
-            continue;
-        };
+    for b in &out {
         for f in &b.frames {
             let want = offline.solve(rec.times[n], &rec.frames[n]).1;
             let new = afresh.solve(rec.times[n], &rec.frames[n]).1;
