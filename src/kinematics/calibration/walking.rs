@@ -213,9 +213,9 @@ struct MovementFit {
 /// heading, for sensors whose headings disagree: 6-D fusion, disturbed
 /// fields): then each leg is linked to the pelvis through its hip
 /// ([`hip_offset`]: adduction must not follow flexion). That assumption
-/// holds in the simulator but not quite in real gait (on the public Xsens
-/// trial it links the legs 24° apart, where their knees' axes say 6°), so
-/// it is not the default. Movement about one axis only (sit-to-stands)
+/// holds in the simulator but not in real gait (on the public Xsens trial,
+/// recorded with magnetometers, it turns the legs' sensors 23.7° apart),
+/// so it is not the default. Movement about one axis only (sit-to-stands)
 /// shows none of the offsets: the sensors' headings are then trusted.
 /// Everything is tracked for drift from here on
 /// ([`crate::kinematics::heading`]).
