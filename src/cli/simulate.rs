@@ -43,6 +43,11 @@ pub struct SimulateArgs {
     /// rotation, 3° knee adduction, −5° knee rotation, 15 % more knee flexion, 6° toe-out).
     #[arg(long)]
     pub lopsided: bool,
+    /// Gait's hip adduction peaking in loading response and its abduction in initial swing,
+    /// as in measured gait, where adduction partly follows flexion (otherwise a quarter
+    /// stride behind flexion).
+    #[arg(long)]
+    pub measured_hip_adduction: bool,
     /// Each sensor's heading offset, drawn from ±this many degrees (180: any heading, as
     /// with 6-D fusion).
     #[arg(long, default_value_t = 0.0)]
@@ -91,6 +96,7 @@ pub fn simulate(a: SimulateArgs) -> Result<()> {
         turn_deg_per_s: a.turn_deg_per_s,
         turn_round_every_s: a.turn_round_every,
         lopsided: a.lopsided,
+        measured_hip_adduction: a.measured_hip_adduction,
         mag_offset_deg: a.mag_offset_deg,
         mag_drift_deg_per_min: a.mag_drift_deg_per_min,
         mag_step: a.mag_step_deg,

@@ -126,6 +126,24 @@ fn scenarios(noise_per_axis: f64, seeds: u64) -> Vec<Scenario> {
             }),
         },
         Scenario {
+            independent: true,
+            name: "offsets ±10° + drift, hip adduction as in measured gait (--independent-headings)",
+            cases: long(SimOptions {
+                measured_hip_adduction: true,
+                ..disturbed.clone()
+            }),
+        },
+        Scenario {
+            independent: true,
+            name: "6-D fusion, hip adduction as in measured gait (--independent-headings)",
+            cases: long(SimOptions {
+                mag_offset_deg: 180.0,
+                mag_drift_deg_per_min: 0.5,
+                measured_hip_adduction: true,
+                ..base.clone()
+            }),
+        },
+        Scenario {
             independent: false,
             name: "a 20° heading step of one sensor at 5 min",
             cases: long(SimOptions {

@@ -45,8 +45,12 @@ pub struct SimOptions {
     /// Every this many seconds after the N-pose the subject turns round
     /// (180° in two seconds, alternating left and right); 0: never.
     pub turn_round_every_s: f64,
-    /// One-sided, non-zero-mean secondary motions ([`Motion::pose_of`]).
+    /// One-sided, non-zero-mean secondary motions
+    /// ([`motion::Variant::lopsided`]).
     pub lopsided: bool,
+    /// Hip adduction that partly follows flexion, as in measured gait
+    /// ([`motion::Variant::measured_hip_adduction`]).
+    pub measured_hip_adduction: bool,
     /// What each sensor's fusion believes north to be: its heading offset
     /// is drawn uniformly from ±this many degrees (180: any heading).
     pub mag_offset_deg: f64,
@@ -77,6 +81,7 @@ impl Default for SimOptions {
             turn_deg_per_s: 0.0,
             turn_round_every_s: 0.0,
             lopsided: false,
+            measured_hip_adduction: false,
             mag_offset_deg: 0.0,
             mag_drift_deg_per_min: 0.0,
             mag_step: None,
@@ -150,7 +155,14 @@ pub fn simulate(opt: &SimOptions) -> Simulation {
             }
             _ => (t, 1.0),
         };
-        let mut pose = opt.motion.pose_of(tm, opt.npose_s, opt.lopsided);
+        let mut pose = opt.motion.pose_of(
+            tm,
+            opt.npose_s,
+            motion::Variant {
+                lopsided: opt.lopsided,
+                measured_hip_adduction: opt.measured_hip_adduction,
+            },
+        );
         pose.scale(still_weight);
         let since = (tm - opt.npose_s).max(0.0);
         let heading = (opt.heading_deg

@@ -39,14 +39,11 @@ impl Motion {
 
     /// The pose at time `t` for a recording whose N-pose lasts `npose_s`.
     pub fn pose(self, t: f64, npose_s: f64) -> Pose {
-        self.pose_of(t, npose_s, false)
+        self.pose_of(t, npose_s, Variant::default())
     }
 
-    /// [`Motion::pose`], optionally lopsided: one-sided secondary motions
-    /// with a non-zero mean on the right leg (a steady 8° internal hip
-    /// rotation, 3° knee adduction, −5° knee rotation, 15 % more knee
-    /// flexion, 6° of toe-out), blended in like the motion.
-    pub fn pose_of(self, t: f64, npose_s: f64, lopsided: bool) -> Pose {
+    /// [`Motion::pose`] with the secondary motions of `variant`.
+    pub fn pose_of(self, t: f64, npose_s: f64, variant: Variant) -> Pose {
         let since = t - npose_s;
         if since <= 0.0 {
             return Pose::default();
@@ -54,11 +51,11 @@ impl Motion {
         let w = smoothstep(since);
         let phase = (since / self.period_s()).fract();
         let mut pose = match self {
-            Motion::Gait => gait(phase),
+            Motion::Gait => gait(phase, variant.measured_hip_adduction),
             Motion::SitToStand => sit_to_stand(phase),
             Motion::StepUp => step_up(phase),
         };
-        if lopsided {
+        if variant.lopsided {
             pose.joints[RH][2] += 8.0;
             pose.joints[RK][0] *= 1.15;
             pose.joints[RK][1] += 3.0;
@@ -84,6 +81,21 @@ impl FromStr for Motion {
             .find(|m| m.name() == s || m.name().replace('-', "_") == s)
             .ok_or_else(|| format!("unknown motion `{s}` (gait, sit-to-stand, step-up)"))
     }
+}
+
+/// How the secondary motions differ from the plain curves.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub struct Variant {
+    /// One-sided secondary motions with a non-zero mean on the right leg
+    /// (a steady 8° internal hip rotation, 3° knee adduction, −5° knee
+    /// rotation, 15 % more knee flexion, 6° of toe-out), blended in like
+    /// the motion.
+    pub lopsided: bool,
+    /// Gait's hip adduction peaking in loading response (15 % of the
+    /// stride) and its abduction in initial swing (65 %), as in measured
+    /// gait, where adduction partly follows flexion; otherwise adduction is
+    /// a quarter stride behind flexion and does not follow it at all.
+    pub measured_hip_adduction: bool,
 }
 
 /// The body's pose: the pelvis relative to the upright, forward-facing
@@ -140,10 +152,15 @@ const LA: usize = 4;
 const RA: usize = 5;
 
 /// One leg's hip, knee and ankle over a stride; phase 0 is initial contact.
-fn gait_leg(p: f64) -> [[f64; 3]; 3] {
+fn gait_leg(p: f64, measured_hip_adduction: bool) -> [[f64; 3]; 3] {
     let c = (TAU * p).cos();
     let s = (TAU * p).sin();
-    let hip = [10.0 + 20.0 * c, 5.0 * s, 4.0 * (TAU * p + 1.0).sin()];
+    let adduction = if measured_hip_adduction {
+        5.0 * (TAU * (p + 0.1)).sin()
+    } else {
+        5.0 * s
+    };
+    let hip = [10.0 + 20.0 * c, adduction, 4.0 * (TAU * p + 1.0).sin()];
     let knee = [
         5.0 + 13.0 * bump(p, 0.15, 0.07) + 55.0 * bump(p, 0.72, 0.11),
         2.0 * s,
@@ -157,9 +174,9 @@ fn gait_leg(p: f64) -> [[f64; 3]; 3] {
     [hip, knee, ankle]
 }
 
-fn gait(phase: f64) -> Pose {
-    let right = gait_leg(phase);
-    let left = gait_leg((phase + 0.5).fract());
+fn gait(phase: f64, measured_hip_adduction: bool) -> Pose {
+    let right = gait_leg(phase, measured_hip_adduction);
+    let left = gait_leg((phase + 0.5).fract(), measured_hip_adduction);
     Pose {
         pelvis: [
             2.0 * (2.0 * TAU * phase).sin(),
@@ -224,15 +241,44 @@ mod tests {
         }
     }
 
+    /// Measured gait's hip adduction follows flexion (positive
+    /// correlation over the stride); the plain gait's does not at all.
+    #[test]
+    fn measured_hip_adduction_follows_flexion() {
+        let correlation = |measured: bool| {
+            let hip: Vec<[f64; 3]> = (0..1000)
+                .map(|i| gait(i as f64 / 1000.0, measured).joints[RH])
+                .collect();
+            let mean = |k: usize| hip.iter().map(|h| h[k]).sum::<f64>() / 1000.0;
+            let (mf, ma) = (mean(0), mean(1));
+            let (mut sfa, mut sff, mut saa) = (0.0, 0.0, 0.0);
+            for h in &hip {
+                let (f, a) = (h[0] - mf, h[1] - ma);
+                sfa += f * a;
+                sff += f * f;
+                saa += a * a;
+            }
+            sfa / (sff * saa).sqrt()
+        };
+        assert!(correlation(false).abs() < 1e-9, "{}", correlation(false));
+        // sin 36°: adduction a tenth of a stride earlier than the plain
+        // gait's, which lags flexion (a cosine) by a quarter stride.
+        let c = correlation(true);
+        assert!((c - (0.1 * TAU).sin()).abs() < 1e-9, "{c}");
+        // Peak adduction in loading response, peak abduction in initial swing.
+        let at = |p: f64| gait(p, true).joints[RH][1];
+        assert!((at(0.15) - 5.0).abs() < 1e-9 && (at(0.65) + 5.0).abs() < 1e-9);
+    }
+
     #[test]
     fn gait_has_clinical_ranges() {
         let knee: Vec<f64> = (0..1000)
-            .map(|i| gait(i as f64 / 1000.0).joints[RK][0])
+            .map(|i| gait(i as f64 / 1000.0, false).joints[RK][0])
             .collect();
         let max = knee.iter().cloned().fold(f64::MIN, f64::max);
         assert!((55.0..70.0).contains(&max), "{max}");
         let hip: Vec<f64> = (0..1000)
-            .map(|i| gait(i as f64 / 1000.0).joints[RH][0])
+            .map(|i| gait(i as f64 / 1000.0, false).joints[RH][0])
             .collect();
         let range = hip.iter().cloned().fold(f64::MIN, f64::max)
             - hip.iter().cloned().fold(f64::MAX, f64::min);
