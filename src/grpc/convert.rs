@@ -170,7 +170,7 @@ pub fn stored_angle_frame(f: &StoredFrame) -> pb::AngleFrame {
         timestamp_us: f.timestamp_us,
         quaternions: [None; 7],
     };
-    angle_frame(&raw, &f.angles)
+    angle_frame(&raw, &f.angles())
 }
 
 /// Frame `i` of a recording on the wire (what a gateway sends): `seq = i + 1`.

@@ -54,7 +54,7 @@ impl Default for Limits {
         Limits {
             checkpoint_every: Duration::from_secs(5),
             checkpoint_frames: 8192,
-            // Five minutes at 100 Hz, 3.8 MB.
+            // Five minutes at 100 Hz, 3.6 MB (120 bytes a frame).
             max_unsaved_frames: 30_000,
         }
     }
@@ -153,7 +153,7 @@ impl Live {
         match self.record.state.ingest(&mut self.solver, raw) {
             FrameOutcome::Angles(a, segments) => {
                 self.pending
-                    .push(StoredFrame::new(raw.seq, raw.timestamp_us, a, &segments));
+                    .push(StoredFrame::new(raw.seq, raw.timestamp_us, &a, &segments));
                 Ingested::Angles(a)
             }
             FrameOutcome::Duplicate => Ingested::Duplicate,
@@ -344,8 +344,13 @@ fn session_figures(frames: &[StoredFrame]) -> Option<SessionFigures> {
         // Time stamps that do not increase cannot give durations.
         return None;
     }
-    let angles: Vec<FrameAngles> = frames.iter().map(|f| f.angles).collect();
-    let left: Vec<_> = frames.iter().map(|f| f.shanks[0]).collect();
-    let right: Vec<_> = frames.iter().map(|f| f.shanks[1]).collect();
+    let angles: Vec<FrameAngles> = frames.iter().map(StoredFrame::angles).collect();
+    let (left, right): (Vec<_>, Vec<_>) = frames
+        .iter()
+        .map(|f| {
+            let [l, r] = f.shanks();
+            (l, r)
+        })
+        .unzip();
     SessionFigures::of(&times, [&left, &right], &angles)
 }

@@ -1,6 +1,6 @@
 //! A session's accepted frames, stored in chunks: per frame its `seq`, time
 //! stamp, 18 angles and the two shanks' `q_GB` (for gait events), little
-//! endian, `NaN` where a joint or sensor was missing. 128 bytes a frame.
+//! endian, `NaN` where a joint or sensor was missing. 120 bytes a frame.
 
 use super::{Result, StorageError, Store};
 use crate::kinematics::{FrameAngles, Quat, Segment};
@@ -8,50 +8,87 @@ use sqlx::Row;
 
 pub const FRAME_BYTES: usize = 8 + 8 + 18 * 4 + 2 * 4 * 4;
 
-/// One stored frame.
-#[derive(Clone, Copy, Debug, PartialEq)]
+/// One stored frame, held as it is stored (`f32`, `NaN` where missing), so
+/// that a live session's unsaved frames take [`FRAME_BYTES`] each in memory
+/// too. Two frames are equal when their stored bytes are.
+#[derive(Clone, Copy, Debug)]
 pub struct StoredFrame {
     pub seq: u64,
     pub timestamp_us: i64,
-    pub angles: FrameAngles,
-    /// Left and right shank `q_GB`.
-    pub shanks: [Option<Quat>; 2],
+    /// Each joint's three angles, degrees.
+    angles: [[f32; 3]; 6],
+    /// Left and right shank `q_GB` (w, x, y, z).
+    shanks: [[f32; 4]; 2],
+}
+
+impl PartialEq for StoredFrame {
+    fn eq(&self, other: &Self) -> bool {
+        let bits = |f: &StoredFrame| {
+            let mut v = [0u32; 26];
+            for (b, x) in v
+                .iter_mut()
+                .zip(f.angles.iter().flatten().chain(f.shanks.iter().flatten()))
+            {
+                *b = x.to_bits();
+            }
+            v
+        };
+        (self.seq, self.timestamp_us, bits(self)) == (other.seq, other.timestamp_us, bits(other))
+    }
 }
 
 impl StoredFrame {
     pub fn new(
         seq: u64,
         timestamp_us: i64,
-        angles: FrameAngles,
+        angles: &FrameAngles,
         segments: &[Option<Quat>; 7],
     ) -> StoredFrame {
+        let shank = |s: Segment| {
+            segments[s.index()].map_or([f32::NAN; 4], |q| {
+                [q.w as f32, q.i as f32, q.j as f32, q.k as f32]
+            })
+        };
         StoredFrame {
             seq,
             timestamp_us,
-            angles,
-            shanks: [
-                segments[Segment::LeftShank.index()],
-                segments[Segment::RightShank.index()],
-            ],
+            angles: angles
+                .joints
+                .map(|j| j.map_or([f32::NAN; 3], |a| a.map(|v| v as f32))),
+            shanks: [shank(Segment::LeftShank), shank(Segment::RightShank)],
         }
+    }
+
+    /// The 18 angles; a joint with any angle missing is missing.
+    pub fn angles(&self) -> FrameAngles {
+        FrameAngles {
+            joints: self.angles.map(|a| {
+                let a = a.map(f64::from);
+                a.iter().all(|v| v.is_finite()).then_some(a)
+            }),
+        }
+    }
+
+    /// Left and right shank `q_GB`.
+    pub fn shanks(&self) -> [Option<Quat>; 2] {
+        self.shanks.map(|c| {
+            let c = c.map(f64::from);
+            c.iter()
+                .all(|v| v.is_finite())
+                .then(|| Quat::new_normalize(nalgebra::Quaternion::new(c[0], c[1], c[2], c[3])))
+        })
     }
 
     pub fn encode(&self, out: &mut Vec<u8>) {
         out.extend_from_slice(&self.seq.to_le_bytes());
         out.extend_from_slice(&self.timestamp_us.to_le_bytes());
-        for j in &self.angles.joints {
-            for k in 0..3 {
-                let v = j.map_or(f32::NAN, |a| a[k] as f32);
-                out.extend_from_slice(&v.to_le_bytes());
-            }
-        }
-        for q in &self.shanks {
-            let c = q.map_or([f32::NAN; 4], |q| {
-                [q.w as f32, q.i as f32, q.j as f32, q.k as f32]
-            });
-            for v in c {
-                out.extend_from_slice(&v.to_le_bytes());
-            }
+        for v in self
+            .angles
+            .iter()
+            .flatten()
+            .chain(self.shanks.iter().flatten())
+        {
+            out.extend_from_slice(&v.to_le_bytes());
         }
     }
 
@@ -65,26 +102,15 @@ impl StoredFrame {
         Some(
             bytes
                 .chunks_exact(FRAME_BYTES)
-                .map(|b| {
-                    let seq = u64::from_le_bytes(b[0..8].try_into().expect("8 bytes"));
-                    let timestamp_us = i64::from_le_bytes(b[8..16].try_into().expect("8 bytes"));
-                    let mut angles = FrameAngles::default();
-                    for (j, joint) in angles.joints.iter_mut().enumerate() {
-                        let a = [0, 1, 2].map(|k| f64::from(f32_at(b, 16 + 4 * (3 * j + k))));
-                        *joint = a.iter().all(|v| v.is_finite()).then_some(a);
-                    }
-                    let shanks = [0, 1].map(|s| {
-                        let c = [0, 1, 2, 3].map(|k| f64::from(f32_at(b, 88 + 4 * (4 * s + k))));
-                        c.iter().all(|v| v.is_finite()).then(|| {
-                            Quat::new_normalize(nalgebra::Quaternion::new(c[0], c[1], c[2], c[3]))
-                        })
-                    });
-                    StoredFrame {
-                        seq,
-                        timestamp_us,
-                        angles,
-                        shanks,
-                    }
+                .map(|b| StoredFrame {
+                    seq: u64::from_le_bytes(b[0..8].try_into().expect("8 bytes")),
+                    timestamp_us: i64::from_le_bytes(b[8..16].try_into().expect("8 bytes")),
+                    angles: std::array::from_fn(|j| {
+                        std::array::from_fn(|k| f32_at(b, 16 + 4 * (3 * j + k)))
+                    }),
+                    shanks: std::array::from_fn(|s| {
+                        std::array::from_fn(|k| f32_at(b, 88 + 4 * (4 * s + k)))
+                    }),
                 })
                 .collect(),
         )
@@ -151,23 +177,28 @@ mod tests {
         let mut angles = FrameAngles::default();
         angles.joints[2] = Some([10.5, -2.25, 3.0]);
         let q = Quat::from_euler_angles(0.1, 0.2, 0.3);
-        let f = StoredFrame {
-            seq: 42,
-            timestamp_us: -7,
-            angles,
-            shanks: [None, Some(q)],
-        };
+        let mut segments = [None; 7];
+        segments[Segment::RightShank.index()] = Some(q);
+        let f = StoredFrame::new(42, -7, &angles, &segments);
         let mut bytes = Vec::new();
         f.encode(&mut bytes);
         f.encode(&mut bytes);
         assert_eq!(bytes.len(), 2 * FRAME_BYTES);
         let back = StoredFrame::decode_all(&bytes).unwrap();
-        assert_eq!(back.len(), 2);
+        assert_eq!(back, [f, f]);
         assert_eq!((back[0].seq, back[0].timestamp_us), (42, -7));
-        assert_eq!(back[0].angles.joints[2], Some([10.5, -2.25, 3.0]));
-        assert_eq!(back[0].angles.joints[0], None);
-        assert_eq!(back[0].shanks[0], None);
-        assert!(back[0].shanks[1].unwrap().angle_to(&q) < 1e-6);
+        assert_eq!(back[0].angles().joints[2], Some([10.5, -2.25, 3.0]));
+        assert_eq!(back[0].angles().joints[0], None);
+        assert_eq!(back[0].shanks()[0], None);
+        assert!(back[0].shanks()[1].unwrap().angle_to(&q) < 1e-6);
         assert!(StoredFrame::decode_all(&bytes[1..]).is_none());
+    }
+
+    /// A live session's unsaved frames take what they will on disk, which
+    /// is what README.md's memory bound of `--max-unsaved-frames` counts.
+    #[test]
+    fn a_frame_in_memory_takes_its_stored_size() {
+        assert_eq!(FRAME_BYTES, 120);
+        assert_eq!(std::mem::size_of::<StoredFrame>(), FRAME_BYTES);
     }
 }

@@ -13,7 +13,7 @@ fn frames(seqs: std::ops::RangeInclusive<u64>) -> Vec<StoredFrame> {
     seqs.map(|seq| {
         let mut angles = FrameAngles::default();
         angles.joints[2] = Some([seq as f64, -1.5, 0.25]);
-        StoredFrame::new(seq, seq as i64 * 10_000, angles, &[None; 7])
+        StoredFrame::new(seq, seq as i64 * 10_000, &angles, &[None; 7])
     })
     .collect()
 }
