@@ -26,6 +26,12 @@ fn both_methods(opt: &SimOptions) -> (f64, f64) {
     let (window, walking) = walking_window(&sim.recording, NPOSE_S, WALK_S, &options);
     let (cal, walked) =
         solve_recording(&sim.recording, window, &walking).expect("walking calibration");
+    // The sensors' headings agree here: no warning that they do not.
+    assert!(
+        !cal.warnings.iter().any(|w| w.contains("headings disagree")),
+        "{:?}",
+        cal.warnings
+    );
     let fit = cal.walking.expect("a walking fit");
     assert!(fit.knees.iter().all(|k| k.used), "{fit:?}");
     let off = fit.declared_axis_error_deg.expect("a declared heading");
@@ -392,6 +398,12 @@ fn the_real_xsens_trial_keeps_its_sagittal_angles_with_the_walking_calibration()
     let (_, fixed) = solve_recording(&rec, Window::FirstSeconds(1.0), &options).unwrap();
     let (window, walking) = walking_window(&rec, 1.0, 30.0, &options);
     let (cal, walked) = solve_recording(&rec, window, &walking).unwrap();
+    // Its sensors' magnetometers agree: the knees' offsets are within 2.8°.
+    assert!(
+        !cal.warnings.iter().any(|w| w.contains("headings disagree")),
+        "{:?}",
+        cal.warnings
+    );
     let fit = cal.walking.expect("a walking fit");
     assert!(
         fit.knees
@@ -449,7 +461,12 @@ fn heading_offsets_at_calibration_are_corrected() {
                 solve_recording(&sim.recording, Window::FirstSeconds(NPOSE_S), &options).unwrap();
             let (window, mut walking) = walking_window(&sim.recording, NPOSE_S, WALK_S, &options);
             walking.independent_headings = independent;
-            let (_, walked) = solve_recording(&sim.recording, window, &walking).unwrap();
+            let (cal, walked) = solve_recording(&sim.recording, window, &walking).unwrap();
+            // Trusting the legs' headings, the calibration says the
+            // sensors disagree (every seed here has a joint more than 5°
+            // off); linking them, it need not.
+            let disagree = cal.warnings.iter().any(|w| w.contains("headings disagree"));
+            assert_eq!(disagree, !independent, "{name}: {:?}", cal.warnings);
             let (fixed, walked) = (
                 worst_rmse(&sim.truth, &fixed),
                 worst_rmse(&sim.truth, &walked),

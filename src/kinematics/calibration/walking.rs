@@ -32,6 +32,11 @@ use nalgebra::Vector3;
 /// A declared pelvis axis further off than this is worth a warning.
 const WARN_DECLARED_OFF_DEG: f64 = 10.0;
 
+/// A knee's or ankle's two sensors whose headings disagree by more than
+/// this (degrees) show misled magnetometers: sensors that agree give
+/// offsets within 0.7° in the simulator and 2.8° on the Xsens trial.
+const WARN_DISAGREEMENT_DEG: f64 = 5.0;
+
 /// What a walking calibration found.
 #[derive(Clone, Debug, PartialEq)]
 pub struct WalkingFit {
@@ -246,6 +251,17 @@ fn fit_movement(
             .unwrap_or(0.0);
         sensor_heading[shank.index()] = knee;
         sensor_heading[foot.index()] = knee + ankle;
+        if declared.is_none() {
+            for (joint, off) in [("knee", knee), ("ankle", ankle)] {
+                let off = wrap_pi(off).to_degrees();
+                if off.abs() > WARN_DISAGREEMENT_DEG {
+                    warnings.push(format!(
+                        "the {} {joint}'s two sensors' headings disagree by {off:+.1}° (misled magnetometers or 6-D fusion): the legs' headings against the pelvis sensor's are trusted and may be as far off; independent_headings links them through the hips instead, with the limits docs/CONVENTIONS.md gives",
+                        side.name()
+                    ));
+                }
+            }
+        }
         if fit.used {
             legs.push((side, axes[0] + axes[1], observed.is_some()));
         }
