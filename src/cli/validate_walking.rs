@@ -206,18 +206,21 @@ pub fn walking(a: &WalkingArgs) -> Result<()> {
     );
     let _ = writeln!(
         s,
-        "  {:<78} {:>7} {:>14} {:>14}",
-        "scenario", "cases", "static", "walking"
+        "  {:<84} {:>7} {:>14} {:>14} {:>7}",
+        "scenario", "cases", "static", "walking", "warned"
     );
     let options = CalibrationOptions::default();
     for sc in scenarios(per_axis, a.seeds) {
         let (mut fixed, mut walked) = ((f64::INFINITY, 0f64), (f64::INFINITY, 0f64));
+        // The cases whose calibration warns that a joint's sensors disagree.
+        let mut warned = 0;
         for opt in &sc.cases {
             let sim = simulate(opt);
             let (_, f) = solve_recording(&sim.recording, Window::FirstSeconds(NPOSE_S), &options)?;
             let (window, mut walking) = walking_window(&sim.recording, NPOSE_S, WALK_S, &options);
             walking.independent_headings = sc.independent;
-            let (_, w) = solve_recording(&sim.recording, window, &walking)?;
+            let (cal, w) = solve_recording(&sim.recording, window, &walking)?;
+            warned += usize::from(cal.warnings.iter().any(|w| w.contains("headings disagree")));
             let (f, w) = (worst_rmse(&sim.truth, &f)?, worst_rmse(&sim.truth, &w)?);
             fixed = (fixed.0.min(f), fixed.1.max(f));
             walked = (walked.0.min(w), walked.1.max(w));
@@ -225,11 +228,17 @@ pub fn walking(a: &WalkingArgs) -> Result<()> {
         let range = |(lo, hi): (f64, f64)| format!("{lo:.2}–{hi:.2}");
         let _ = writeln!(
             s,
-            "  {:<78} {:>7} {:>14} {:>14}",
+            "  {:<84} {:>7} {:>14} {:>14} {:>7}",
             sc.name,
             sc.cases.len(),
             range(fixed),
-            range(walked)
+            range(walked),
+            // Given only when the legs' headings are trusted.
+            if sc.independent {
+                "—".to_owned()
+            } else {
+                warned.to_string()
+            }
         );
     }
     print!("{s}");
