@@ -27,7 +27,9 @@ pub struct CalibrationArgs {
     pub fallback_to_static: bool,
     /// Walking: do not trust the sensors' headings against each other (6-D
     /// fusion, disturbed magnetometers); the legs are linked through the
-    /// hips, the pelvis's heading comes from the declared axis.
+    /// hips, the pelvis's heading comes from the declared axis. The hips'
+    /// link assumes hip adduction does not follow flexion, which real gait
+    /// breaks in part (README.md, "Walking calibration").
     #[arg(long)]
     pub independent_headings: bool,
     /// Calibrate on the first S seconds of the recording (the still N-pose).
