@@ -81,6 +81,13 @@ impl HeadingModel {
         let (s, c) = self.anchor[joint.index()];
         s.atan2(c)
     }
+
+    /// The joint's heading offset at calibration: its child sensor's
+    /// heading minus its parent's, radians.
+    fn calibrated_rad(&self, joint: Joint) -> f64 {
+        self.sensor_heading_rad[joint.child().index()]
+            - self.sensor_heading_rad[joint.parent().index()]
+    }
 }
 
 /// A joint's tracking state.
@@ -248,9 +255,8 @@ impl HeadingTracker {
     /// without a new startup.
     pub fn resume(mut self, joints: &[JointHeading; 6]) -> HeadingTracker {
         for j in Joint::ALL {
-            let (pi, ci) = (j.parent().index(), j.child().index());
             let was = joints[j.index()];
-            let cal = self.model.sensor_heading_rad[ci] - self.model.sensor_heading_rad[pi];
+            let cal = self.model.calibrated_rad(j);
             let angle = self.model.anchor_rad(j) + was.offset_deg.to_radians() - cal;
             let track = &mut self.tracks[j.index()];
             let weight = track.long.s.hypot(track.long.c);
@@ -348,7 +354,7 @@ impl HeadingTracker {
             } else {
                 track.disagree_s = 0.0;
             }
-            let cal = self.model.sensor_heading_rad[ci] - self.model.sensor_heading_rad[pi];
+            let cal = self.model.calibrated_rad(j);
             let delta = wrap_pi(track.long.angle() - self.model.anchor_rad(j)) + cal;
             heading[ci] = heading[pi] + delta;
             track.out.offset_deg = wrap_pi(delta).to_degrees();

@@ -270,6 +270,15 @@ where
     panic!("timed out waiting for {what}");
 }
 
+/// Waits (bounded) until session `id` is saved as interrupted.
+pub async fn until_interrupted(store: &Store, id: &str) {
+    eventually("the session to be saved as interrupted", || async {
+        store.get_session(id).await.unwrap().unwrap().status
+            == gaitq::session::SessionStatus::Interrupted
+    })
+    .await;
+}
+
 /// A TCP forwarder between a client and the server that a test can cut,
 /// as a network failure would: both sockets close at once.
 pub struct Proxy {

@@ -506,16 +506,8 @@ async fn a_client_that_disconnects_leaves_an_interrupted_session(b: Backend) {
     proxy.cut();
     assert!(stream.next().await.is_none_or(|r| r.is_err()));
     drop(tx);
-    let store = app.store.clone();
     let id = first.session_id.clone();
-    eventually("the session to be saved as interrupted", || {
-        let (store, id) = (store.clone(), id.clone());
-        async move {
-            let s = store.get_session(&id).await.unwrap().unwrap();
-            s.status == SessionStatus::Interrupted
-        }
-    })
-    .await;
+    until_interrupted(&app.store, &id).await;
     let s = app.store.get_session(&id).await.unwrap().unwrap();
     assert_eq!(s.state.accepted, 250);
     assert!(s.ended_at_us.is_some());
@@ -544,15 +536,7 @@ async fn an_interrupted_session_resumes_with_every_frame_once(b: Backend) {
     let id = next_batch(&mut stream).await.session_id;
     proxy.cut();
     drop((tx, stream));
-    let store = app.store.clone();
-    let sid = id.clone();
-    eventually("interrupted", || {
-        let (store, id) = (store.clone(), sid.clone());
-        async move {
-            store.get_session(&id).await.unwrap().unwrap().status == SessionStatus::Interrupted
-        }
-    })
-    .await;
+    until_interrupted(&app.store, &id).await;
     // The gateway reconnects and resends from a little before the cut.
     let mut start = session_start("p-resume");
     if let Some(pb::joint_angles_request::Msg::Start(s)) = &mut start.msg {

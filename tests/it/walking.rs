@@ -570,16 +570,7 @@ async fn a_resumed_walking_session_keeps_its_heading_correction(b: Backend) {
     assert_eq!(answered, cut);
     proxy.cut();
     drop((tx, stream));
-    let store = app.store.clone();
-    let sid = id.clone();
-    eventually("the session to be saved as interrupted", || {
-        let (store, id) = (store.clone(), sid.clone());
-        async move {
-            store.get_session(&id).await.unwrap().unwrap().status
-                == gaitq::session::SessionStatus::Interrupted
-        }
-    })
-    .await;
+    until_interrupted(&app.store, &id).await;
     let saved = app
         .store
         .get_session(&id)

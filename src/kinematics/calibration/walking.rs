@@ -384,6 +384,12 @@ mod tests {
         }
     }
 
+    /// The pelvis sensor's true forward axis, as a declared one.
+    fn true_forward_axis(mounts: &[Quat; 7]) -> crate::kinematics::ForwardAxis {
+        let forward = mounts[Segment::Pelvis.index()] * Vector3::x();
+        crate::kinematics::ForwardAxis::from_vector(forward).unwrap()
+    }
+
     #[test]
     fn an_ideal_hinge_gives_its_axis_and_the_heading_exactly() {
         for (seed, heading) in [(1, 0.3), (2, -2.0), (3, 3.1)] {
@@ -460,10 +466,9 @@ mod tests {
             // With independent headings the calibration links the legs
             // through the hips, and with the declared pelvis axis right
             // every segment's frame is its mount.
-            let forward = mounts[Segment::Pelvis.index()] * Vector3::x();
             let declared = CalibrationOptions {
                 independent_headings: true,
-                pelvis_forward_axis: crate::kinematics::ForwardAxis::from_vector(forward).unwrap(),
+                pelvis_forward_axis: true_forward_axis(&mounts),
                 ..options()
             };
             let cal = Calibration::compute(&frames, &declared).unwrap();
@@ -501,10 +506,9 @@ mod tests {
         );
         // The fallback: the N-pose method on the still part, with the
         // declared axis (here the true one), and a warning that says so.
-        let forward = mounts[Segment::Pelvis.index()] * Vector3::x();
         let fallback = CalibrationOptions {
             fallback_to_static: true,
-            pelvis_forward_axis: crate::kinematics::ForwardAxis::from_vector(forward).unwrap(),
+            pelvis_forward_axis: true_forward_axis(&mounts),
             ..options()
         };
         let cal = Calibration::compute(&frames, &fallback).unwrap();
