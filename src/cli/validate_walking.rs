@@ -126,8 +126,16 @@ fn scenarios(noise_per_axis: f64, seeds: u64) -> Vec<Scenario> {
             }),
         },
         Scenario {
+            independent: false,
+            name: "offsets ±10° + drift, hip adduction as in measured gait",
+            cases: long(SimOptions {
+                measured_hip_adduction: true,
+                ..disturbed.clone()
+            }),
+        },
+        Scenario {
             independent: true,
-            name: "offsets ±10° + drift, hip adduction as in measured gait (--independent-headings)",
+            name: "the same, --independent-headings",
             cases: long(SimOptions {
                 measured_hip_adduction: true,
                 ..disturbed.clone()
