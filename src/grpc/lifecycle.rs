@@ -5,6 +5,7 @@
 use super::error::ServiceError;
 use prometheus_client::metrics::gauge::Gauge;
 use std::sync::Arc;
+use std::sync::atomic::{AtomicBool, Ordering};
 use tokio::sync::watch;
 
 /// What a stream is told when the server stops under it.
@@ -16,6 +17,8 @@ pub struct Lifecycle {
     gauge: Gauge,
     draining: watch::Receiver<bool>,
     stop: watch::Receiver<bool>,
+    /// Set with `stop`, for the per-message check.
+    stopping: Arc<AtomicBool>,
     open: Arc<watch::Sender<usize>>,
 }
 
@@ -25,6 +28,7 @@ pub struct Lifecycle {
 pub struct LifecycleControl {
     draining: watch::Sender<bool>,
     stop: watch::Sender<bool>,
+    stopping: Arc<AtomicBool>,
     open: Arc<watch::Sender<usize>>,
 }
 
@@ -44,16 +48,19 @@ impl Lifecycle {
         let (draining_tx, draining) = watch::channel(false);
         let (stop_tx, stop) = watch::channel(false);
         let open = Arc::new(watch::channel(0usize).0);
+        let stopping = Arc::new(AtomicBool::new(false));
         (
             Lifecycle {
                 gauge,
                 draining,
                 stop,
+                stopping: stopping.clone(),
                 open: open.clone(),
             },
             LifecycleControl {
                 draining: draining_tx,
                 stop: stop_tx,
+                stopping,
                 open,
             },
         )
@@ -74,7 +81,7 @@ impl Lifecycle {
     /// Whether the server has told its streams to stop: one atomic load, for
     /// a check per message.
     pub fn stop_flag(&self) -> StopFlag {
-        StopFlag(self.stop.clone())
+        StopFlag(self.stopping.clone())
     }
 
     /// Resolves when the server tells its streams to stop. Made once per
@@ -95,6 +102,7 @@ impl LifecycleControl {
     }
 
     pub fn stop_streams(&self) {
+        self.stopping.store(true, Ordering::Release);
         let _ = self.stop.send(true);
     }
 
@@ -104,13 +112,20 @@ impl LifecycleControl {
     }
 }
 
+impl Drop for LifecycleControl {
+    /// A server gone stops its streams, as [`Lifecycle::stopped`] does.
+    fn drop(&mut self) {
+        self.stopping.store(true, Ordering::Release);
+    }
+}
+
 /// A cheap check of the stop signal (see [`Lifecycle::stop_flag`]).
 #[derive(Clone, Debug)]
-pub struct StopFlag(watch::Receiver<bool>);
+pub struct StopFlag(Arc<AtomicBool>);
 
 impl StopFlag {
     /// True once the server stops its streams (or is gone).
     pub fn is_set(&self) -> bool {
-        self.0.has_changed().unwrap_or(true) || *self.0.borrow()
+        self.0.load(Ordering::Acquire)
     }
 }
