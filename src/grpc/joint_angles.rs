@@ -96,8 +96,7 @@ async fn open_session(
             guard,
         })),
         inbound,
-        stopped: Box::pin(svc.lifecycle.stopped()),
-        stop: svc.lifecycle.stop_flag(),
+        stopped: svc.lifecycle.stopped(),
         batches: Batches::new(svc.config.max_batch_frames),
         metrics: svc.config.metrics.clone(),
     };
@@ -155,9 +154,7 @@ struct State {
     slot: Slot,
     inbound: Streaming<pb::JointAnglesRequest>,
     /// Resolves when the server stops; made once for the whole stream.
-    stopped: Pin<Box<dyn Future<Output = ()> + Send>>,
-    /// The same signal, checked per message without polling `stopped`.
-    stop: super::lifecycle::StopFlag,
+    stopped: super::lifecycle::Stopped,
     batches: Batches,
     metrics: Arc<Metrics>,
 }
@@ -196,10 +193,9 @@ fn responses(
 ) -> impl tokio_stream::Stream<Item = Result<pb::JointAnglesResponse, Status>> + Send + 'static {
     futures_util::stream::unfold(state, |mut st| async move {
         st.slot.0.as_ref()?;
-        // A message that is there is taken without polling `stopped` (a
-        // wait on the stop signal takes a lock per poll); the flag still
-        // stops a client that always has one.
-        let msg = if st.stop.is_set() {
+        // A message that is there is taken before `stopped` is polled; the
+        // flag still stops a client that always has one.
+        let msg = if st.stopped.is_set() {
             None
         } else {
             tokio::select! {

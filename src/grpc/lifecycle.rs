@@ -3,9 +3,13 @@
 //! sequence waits on.
 
 use super::error::ServiceError;
+use futures_util::task::AtomicWaker;
 use prometheus_client::metrics::gauge::Gauge;
-use std::sync::Arc;
-use std::sync::atomic::{AtomicBool, Ordering};
+use std::collections::HashMap;
+use std::pin::Pin;
+use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
+use std::sync::{Arc, Mutex};
+use std::task::{Context, Poll};
 use tokio::sync::watch;
 
 /// What a stream is told when the server stops under it.
@@ -16,10 +20,26 @@ pub struct Lifecycle {
     /// The metrics' count of open streams.
     gauge: Gauge,
     draining: watch::Receiver<bool>,
-    stop: watch::Receiver<bool>,
-    /// Set with `stop`, for the per-message check.
-    stopping: Arc<AtomicBool>,
+    stop: Arc<Stop>,
     open: Arc<watch::Sender<usize>>,
+}
+
+/// The signal to stop now, and the streams waiting on it.
+#[derive(Debug, Default)]
+struct Stop {
+    set: AtomicBool,
+    next_id: AtomicU64,
+    waiting: Mutex<HashMap<u64, Arc<AtomicWaker>>>,
+}
+
+impl Stop {
+    fn raise(&self) {
+        self.set.store(true, Ordering::Release);
+        let waiting = self.waiting.lock().unwrap_or_else(|e| e.into_inner());
+        for w in waiting.values() {
+            w.wake();
+        }
+    }
 }
 
 /// The server's side of a [`Lifecycle`]: it starts the drain, then stops
@@ -27,8 +47,7 @@ pub struct Lifecycle {
 #[derive(Debug)]
 pub struct LifecycleControl {
     draining: watch::Sender<bool>,
-    stop: watch::Sender<bool>,
-    stopping: Arc<AtomicBool>,
+    stop: Arc<Stop>,
     open: Arc<watch::Sender<usize>>,
 }
 
@@ -46,21 +65,18 @@ impl Drop for StreamGuard {
 impl Lifecycle {
     pub fn new(gauge: Gauge) -> (Lifecycle, LifecycleControl) {
         let (draining_tx, draining) = watch::channel(false);
-        let (stop_tx, stop) = watch::channel(false);
+        let stop = Arc::new(Stop::default());
         let open = Arc::new(watch::channel(0usize).0);
-        let stopping = Arc::new(AtomicBool::new(false));
         (
             Lifecycle {
                 gauge,
                 draining,
-                stop,
-                stopping: stopping.clone(),
+                stop: stop.clone(),
                 open: open.clone(),
             },
             LifecycleControl {
                 draining: draining_tx,
-                stop: stop_tx,
-                stopping,
+                stop,
                 open,
             },
         )
@@ -78,20 +94,21 @@ impl Lifecycle {
         Ok(StreamGuard(self.open.clone(), self.gauge.clone()))
     }
 
-    /// Whether the server has told its streams to stop: one atomic load, for
-    /// a check per message.
-    pub fn stop_flag(&self) -> StopFlag {
-        StopFlag(self.stopping.clone())
-    }
-
-    /// Resolves when the server tells its streams to stop. Made once per
-    /// stream: a new wait per message would register with the channel
-    /// every time.
-    pub fn stopped(&self) -> impl Future<Output = ()> + Send + 'static {
-        let mut stop = self.stop.clone();
-        async move {
-            // An error means the sender is gone: the server stopped.
-            let _ = stop.wait_for(|s| *s).await;
+    /// Resolves when the server tells its streams to stop (or is gone).
+    /// Made once per stream: it registers there, and a poll after that is
+    /// an atomic load and a waker comparison, no lock.
+    pub fn stopped(&self) -> Stopped {
+        let waker = Arc::new(AtomicWaker::new());
+        let id = self.stop.next_id.fetch_add(1, Ordering::Relaxed);
+        self.stop
+            .waiting
+            .lock()
+            .unwrap_or_else(|e| e.into_inner())
+            .insert(id, waker.clone());
+        Stopped {
+            stop: self.stop.clone(),
+            id,
+            waker,
         }
     }
 }
@@ -102,8 +119,7 @@ impl LifecycleControl {
     }
 
     pub fn stop_streams(&self) {
-        self.stopping.store(true, Ordering::Release);
-        let _ = self.stop.send(true);
+        self.stop.raise();
     }
 
     /// A view of the open-stream count.
@@ -113,19 +129,97 @@ impl LifecycleControl {
 }
 
 impl Drop for LifecycleControl {
-    /// A server gone stops its streams, as [`Lifecycle::stopped`] does.
+    /// A server gone stops its streams.
     fn drop(&mut self) {
-        self.stopping.store(true, Ordering::Release);
+        self.stop.raise();
     }
 }
 
-/// A cheap check of the stop signal (see [`Lifecycle::stop_flag`]).
-#[derive(Clone, Debug)]
-pub struct StopFlag(Arc<AtomicBool>);
+/// One stream's wait for the stop signal (see [`Lifecycle::stopped`]).
+#[derive(Debug)]
+pub struct Stopped {
+    stop: Arc<Stop>,
+    id: u64,
+    waker: Arc<AtomicWaker>,
+}
 
-impl StopFlag {
-    /// True once the server stops its streams (or is gone).
+impl Stopped {
+    /// True once the server stops its streams (or is gone): one atomic
+    /// load, for a check per message.
     pub fn is_set(&self) -> bool {
-        self.0.load(Ordering::Acquire)
+        self.stop.set.load(Ordering::Acquire)
+    }
+}
+
+impl Future for Stopped {
+    type Output = ();
+
+    fn poll(self: Pin<&mut Self>, cx: &mut Context<'_>) -> Poll<()> {
+        // Registered before the check, so that a stop raised in between
+        // still wakes this task.
+        self.waker.register(cx.waker());
+        if self.is_set() {
+            Poll::Ready(())
+        } else {
+            Poll::Pending
+        }
+    }
+}
+
+impl Drop for Stopped {
+    fn drop(&mut self) {
+        self.stop
+            .waiting
+            .lock()
+            .unwrap_or_else(|e| e.into_inner())
+            .remove(&self.id);
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use std::time::Duration;
+    use tokio::time::timeout;
+
+    fn lifecycle() -> (Lifecycle, LifecycleControl) {
+        Lifecycle::new(Gauge::default())
+    }
+
+    #[tokio::test]
+    async fn a_waiting_stream_wakes_when_the_streams_are_stopped() {
+        let (life, control) = lifecycle();
+        let mut stopped = life.stopped();
+        let waiting = tokio::spawn(async move {
+            (&mut stopped).await;
+            stopped.is_set()
+        });
+        tokio::time::sleep(Duration::from_millis(20)).await;
+        assert!(!waiting.is_finished(), "resolved before the stop");
+        control.stop_streams();
+        let set = timeout(Duration::from_secs(5), waiting).await;
+        assert!(set.expect("woken").unwrap());
+    }
+
+    #[tokio::test]
+    async fn a_stream_opened_after_the_stop_sees_it_at_once() {
+        let (life, control) = lifecycle();
+        control.stop_streams();
+        let stopped = life.stopped();
+        assert!(stopped.is_set());
+        timeout(Duration::from_millis(100), stopped).await.unwrap();
+    }
+
+    #[tokio::test]
+    async fn a_server_gone_stops_its_streams_and_ended_waits_unregister() {
+        let (life, control) = lifecycle();
+        let ended = life.stopped();
+        let stopped = life.stopped();
+        assert_eq!(life.stop.waiting.lock().unwrap().len(), 2);
+        drop(ended);
+        assert_eq!(life.stop.waiting.lock().unwrap().len(), 1);
+        drop(control);
+        timeout(Duration::from_secs(5), stopped).await.unwrap();
+        assert_eq!(life.stop.waiting.lock().unwrap().len(), 0);
     }
 }
