@@ -72,6 +72,10 @@ fn scenarios(noise_per_axis: f64, seeds: u64) -> Vec<Scenario> {
         mag_drift_deg_per_min: 0.5,
         ..base.clone()
     };
+    let measured = SimOptions {
+        measured_hip_adduction: true,
+        ..disturbed.clone()
+    };
     let crooked = SimOptions {
         forward_axis_error_deg: 20.0,
         lopsided: true,
@@ -128,18 +132,12 @@ fn scenarios(noise_per_axis: f64, seeds: u64) -> Vec<Scenario> {
         Scenario {
             independent: false,
             name: "offsets ±10° + drift, hip adduction as in measured gait",
-            cases: long(SimOptions {
-                measured_hip_adduction: true,
-                ..disturbed.clone()
-            }),
+            cases: long(measured.clone()),
         },
         Scenario {
             independent: true,
             name: "the same, --independent-headings",
-            cases: long(SimOptions {
-                measured_hip_adduction: true,
-                ..disturbed.clone()
-            }),
+            cases: long(measured),
         },
         Scenario {
             independent: true,
@@ -228,7 +226,7 @@ pub fn walking(a: &WalkingArgs) -> Result<()> {
             let (window, mut walking) = walking_window(&sim.recording, NPOSE_S, WALK_S, &options);
             walking.independent_headings = sc.independent;
             let (cal, w) = solve_recording(&sim.recording, window, &walking)?;
-            warned += usize::from(cal.warnings.iter().any(|w| w.contains("headings disagree")));
+            warned += usize::from(cal.warns_sensors_disagree());
             let (f, w) = (worst_rmse(&sim.truth, &f)?, worst_rmse(&sim.truth, &w)?);
             fixed = (fixed.0.min(f), fixed.1.max(f));
             walked = (walked.0.min(w), walked.1.max(w));

@@ -27,11 +27,7 @@ fn both_methods(opt: &SimOptions) -> (f64, f64) {
     let (cal, walked) =
         solve_recording(&sim.recording, window, &walking).expect("walking calibration");
     // The sensors' headings agree here: no warning that they do not.
-    assert!(
-        !cal.warnings.iter().any(|w| w.contains("headings disagree")),
-        "{:?}",
-        cal.warnings
-    );
+    assert!(!cal.warns_sensors_disagree(), "{:?}", cal.warnings);
     let fit = cal.walking.expect("a walking fit");
     assert!(fit.knees.iter().all(|k| k.used), "{fit:?}");
     let off = fit.declared_axis_error_deg.expect("a declared heading");
@@ -399,11 +395,7 @@ fn the_real_xsens_trial_keeps_its_sagittal_angles_with_the_walking_calibration()
     let (window, walking) = walking_window(&rec, 1.0, 30.0, &options);
     let (cal, walked) = solve_recording(&rec, window, &walking).unwrap();
     // Its sensors' magnetometers agree: the knees' offsets are within 2.8°.
-    assert!(
-        !cal.warnings.iter().any(|w| w.contains("headings disagree")),
-        "{:?}",
-        cal.warnings
-    );
+    assert!(!cal.warns_sensors_disagree(), "{:?}", cal.warnings);
     let fit = cal.walking.expect("a walking fit");
     assert!(
         fit.knees
@@ -465,7 +457,7 @@ fn heading_offsets_at_calibration_are_corrected() {
             // Trusting the legs' headings, the calibration says the
             // sensors disagree (every seed here has a joint more than 5°
             // off); linking them, it need not.
-            let disagree = cal.warnings.iter().any(|w| w.contains("headings disagree"));
+            let disagree = cal.warns_sensors_disagree();
             assert_eq!(disagree, !independent, "{name}: {:?}", cal.warnings);
             let (fixed, walked) = (
                 worst_rmse(&sim.truth, &fixed),

@@ -37,6 +37,10 @@ const WARN_DECLARED_OFF_DEG: f64 = 10.0;
 /// offsets within 0.7° in the simulator and 2.8° on the Xsens trial.
 const WARN_DISAGREEMENT_DEG: f64 = 5.0;
 
+/// The words by which that warning is recognised
+/// ([`Calibration::warns_sensors_disagree`]).
+const SENSORS_DISAGREE: &str = "sensors' headings disagree";
+
 /// What a walking calibration found.
 #[derive(Clone, Debug, PartialEq)]
 pub struct WalkingFit {
@@ -92,6 +96,14 @@ impl WalkingFit {
             ));
         }
         out
+    }
+}
+
+impl Calibration {
+    /// Whether the calibration warned that a knee's or ankle's two sensors
+    /// disagree in heading (trusted headings only).
+    pub fn warns_sensors_disagree(&self) -> bool {
+        self.warnings.iter().any(|w| w.contains(SENSORS_DISAGREE))
     }
 }
 
@@ -256,7 +268,7 @@ fn fit_movement(
                 let off = wrap_pi(off).to_degrees();
                 if off.abs() > WARN_DISAGREEMENT_DEG {
                     warnings.push(format!(
-                        "the {} {joint}'s two sensors' headings disagree by {off:+.1}° (misled magnetometers or 6-D fusion): the legs' headings against the pelvis sensor's are trusted and may be as far off; independent_headings links them through the hips instead, with the limits docs/CONVENTIONS.md gives",
+                        "the {} {joint}'s two {SENSORS_DISAGREE} by {off:+.1}° (misled magnetometers or 6-D fusion): the legs' headings against the pelvis sensor's are trusted and may be as far off; independent_headings links them through the hips instead, with the limits docs/CONVENTIONS.md gives",
                         side.name()
                     ));
                 }
