@@ -13,6 +13,9 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     // Our codec decodes each message from one slice (see src/grpc/codec.rs).
     tonic_prost_build::configure()
         .codec_path("crate::grpc::codec::SliceCodec")
+        // A stream's answers move through several layers each; the summary,
+        // sent once, would make every one of them 470 bytes instead of 120.
+        .boxed(".gaitq.v1.JointAnglesResponse.msg.summary")
         .compile_fds(fds)?;
     Ok(())
 }

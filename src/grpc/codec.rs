@@ -1,18 +1,23 @@
 //! The codec of gaitq's own service: prost messages, decoded from one
-//! contiguous slice.
+//! contiguous slice, and a live stream's frames and angles by hand.
 //!
 //! tonic's stock prost codec decodes through its `DecodeBuf`, so every
 //! field read is a bounds-checked call through the buffer's cursor, some
 //! hundred of them for a frame of seven quaternions. A message is always
 //! whole in one buffer by the time it is decoded, so this decodes the same
-//! bytes from a `&[u8]`, and encodes as the stock codec does.
+//! bytes from a `&[u8]`. The two messages a stream carries sixty times a
+//! second go through [`super::wire`], which writes and reads the same
+//! bytes as prost; the codec picks them out by type, a test the compiler
+//! settles for each message type.
 
+use super::pb;
+use super::wire;
 use prost::Message;
 use prost::bytes::Buf;
+use std::any::Any;
 use std::marker::PhantomData;
 use tonic::Status;
-use tonic::codec::{Codec, DecodeBuf, Decoder};
-use tonic_prost::ProstEncoder;
+use tonic::codec::{Codec, DecodeBuf, Decoder, EncodeBuf, Encoder};
 
 /// Named by `build.rs` for the generated client and server.
 #[derive(Debug, Clone)]
@@ -31,11 +36,11 @@ where
 {
     type Encode = T;
     type Decode = U;
-    type Encoder = ProstEncoder<T>;
+    type Encoder = StreamEncoder<T>;
     type Decoder = SliceDecoder<U>;
 
     fn encoder(&mut self) -> Self::Encoder {
-        ProstEncoder::default()
+        StreamEncoder(PhantomData)
     }
 
     fn decoder(&mut self) -> Self::Decoder {
@@ -43,18 +48,48 @@ where
     }
 }
 
+/// Encodes a `T` as tonic's prost encoder does, angles by hand.
+#[derive(Debug, Clone)]
+pub struct StreamEncoder<T>(PhantomData<T>);
+
+impl<T: Message + 'static> Encoder for StreamEncoder<T> {
+    type Item = T;
+    type Error = Status;
+
+    fn encode(&mut self, item: T, buf: &mut EncodeBuf<'_>) -> Result<(), Status> {
+        if let Some(r) = (&item as &dyn Any).downcast_ref::<pb::JointAnglesResponse>()
+            && wire::encode_response(r, buf)
+        {
+            return Ok(());
+        }
+        // As tonic's prost encoder: the buffer grows, so encoding cannot fail.
+        item.encode(buf)
+            .expect("Message only errors if not enough space");
+        Ok(())
+    }
+}
+
 /// Decodes a `U` from the message's bytes as one slice.
 #[derive(Debug, Clone)]
 pub struct SliceDecoder<U>(PhantomData<U>);
 
-impl<U: Message + Default> Decoder for SliceDecoder<U> {
+impl<U: Message + Default + 'static> Decoder for SliceDecoder<U> {
     type Item = U;
     type Error = Status;
 
     fn decode(&mut self, buf: &mut DecodeBuf<'_>) -> Result<Option<U>, Status> {
         let len = buf.remaining();
         let decoded = if buf.chunk().len() == len {
-            let item = U::decode(buf.chunk());
+            let mut fast: Option<U> = None;
+            if let Some(slot) =
+                (&mut fast as &mut dyn Any).downcast_mut::<Option<pb::JointAnglesRequest>>()
+            {
+                *slot = wire::decode_request(buf.chunk());
+            }
+            let item = match fast {
+                Some(item) => Ok(item),
+                None => U::decode(buf.chunk()),
+            };
             buf.advance(len);
             item
         } else {

@@ -226,9 +226,9 @@ fn responses(
             Some(Ok(None)) => match finish_detached(ended(&mut st), SessionStatus::Completed).await
             {
                 Ok(record) => Ok(pb::JointAnglesResponse {
-                    msg: Some(pb::joint_angles_response::Msg::Summary(
+                    msg: Some(pb::joint_angles_response::Msg::Summary(Box::new(
                         convert::session_summary(&record),
-                    )),
+                    ))),
                 }),
                 Err(e) => Err(ServiceError::from(e).into()),
             },

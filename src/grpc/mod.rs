@@ -35,6 +35,7 @@ pub mod requests;
 mod server;
 mod service;
 mod telemetry;
+mod wire;
 
 pub use context::{LogKey, ServerConfig, TlsConfig};
 pub use error::{ERROR_DOMAIN, Reason, ServiceError, reason_of};

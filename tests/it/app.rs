@@ -405,7 +405,7 @@ pub async fn run_session(
             Some(Msg::Angles(b)) => batches.push(b),
             Some(Msg::Summary(s)) => {
                 assert!(stream.next().await.is_none(), "nothing after the summary");
-                return Ok((batches, s));
+                return Ok((batches, *s));
             }
             None => panic!("empty response"),
         }

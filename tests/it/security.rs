@@ -130,7 +130,7 @@ async fn stream_session(
         .into_inner();
     while let Some(m) = stream.next().await {
         if let Some(pb::joint_angles_response::Msg::Summary(s)) = m?.msg {
-            return Ok(s);
+            return Ok(*s);
         }
     }
     Err(tonic::Status::unknown("no summary"))

@@ -347,7 +347,7 @@ async fn stream_once(
             }
             Some(Ok(pb::JointAnglesResponse {
                 msg: Some(Out::Summary(s)),
-            })) => break Ok(s),
+            })) => break Ok(*s),
             Some(Ok(_)) => {}
             Some(Err(e)) => break Err((e.into(), durable, sid.clone())),
             None => {
