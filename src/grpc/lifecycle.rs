@@ -109,6 +109,7 @@ impl Lifecycle {
             stop: self.stop.clone(),
             id,
             waker,
+            registered: None,
         }
     }
 }
@@ -141,6 +142,11 @@ pub struct Stopped {
     stop: Arc<Stop>,
     id: u64,
     waker: Arc<AtomicWaker>,
+    /// The waker last registered, kept here so that a poll with the same
+    /// one (a task's waker does not change) compares two pointers and
+    /// leaves the shared `AtomicWaker`, a cache miss at thousands of
+    /// streams, untouched.
+    registered: Option<std::task::Waker>,
 }
 
 impl Stopped {
@@ -154,10 +160,18 @@ impl Stopped {
 impl Future for Stopped {
     type Output = ();
 
-    fn poll(self: Pin<&mut Self>, cx: &mut Context<'_>) -> Poll<()> {
+    fn poll(mut self: Pin<&mut Self>, cx: &mut Context<'_>) -> Poll<()> {
         // Registered before the check, so that a stop raised in between
-        // still wakes this task.
-        self.waker.register(cx.waker());
+        // still wakes this task. Only a stop takes the waker out again,
+        // and after it the check answers.
+        if !self
+            .registered
+            .as_ref()
+            .is_some_and(|w| w.will_wake(cx.waker()))
+        {
+            self.waker.register(cx.waker());
+            self.registered = Some(cx.waker().clone());
+        }
         if self.is_set() {
             Poll::Ready(())
         } else {

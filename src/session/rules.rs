@@ -19,33 +19,50 @@ pub struct RawFrame {
 /// ranges (a gap-free stream is one range).
 #[derive(Clone, Debug, Default, PartialEq, Eq)]
 pub struct SeqSet {
-    ranges: Vec<(u64, u64)>,
+    /// Every range but the last, in order.
+    done: Vec<(u64, u64)>,
+    /// The last range, held apart so that a frame's seq is checked and
+    /// added without touching the heap (a cache miss per frame at
+    /// thousands of streams).
+    tail: Option<(u64, u64)>,
 }
 
 impl SeqSet {
     pub fn from_ranges(mut ranges: Vec<(u64, u64)>) -> SeqSet {
         ranges.sort_unstable();
-        SeqSet { ranges }
+        let tail = ranges.pop();
+        SeqSet { done: ranges, tail }
     }
 
-    pub fn ranges(&self) -> &[(u64, u64)] {
-        &self.ranges
+    pub fn ranges(&self) -> Vec<(u64, u64)> {
+        self.done.iter().copied().chain(self.tail).collect()
     }
 
     pub fn last(&self) -> Option<u64> {
-        self.ranges.last().map(|r| r.1)
+        self.tail.map(|r| r.1)
     }
 
     pub fn contains(&self, seq: u64) -> bool {
-        let i = self.ranges.partition_point(|r| r.1 < seq);
-        self.ranges.get(i).is_some_and(|r| r.0 <= seq)
+        match self.tail {
+            None => false,
+            Some((_, hi)) if seq > hi => false,
+            Some((lo, _)) if seq >= lo => true,
+            Some(_) => {
+                let i = self.done.partition_point(|r| r.1 < seq);
+                self.done.get(i).is_some_and(|r| r.0 <= seq)
+            }
+        }
     }
 
     /// Adds a number above every one held.
     fn push(&mut self, seq: u64) {
-        match self.ranges.last_mut() {
+        match &mut self.tail {
             Some(r) if r.1 + 1 == seq => r.1 = seq,
-            _ => self.ranges.push((seq, seq)),
+            tail => {
+                if let Some(t) = tail.replace((seq, seq)) {
+                    self.done.push(t);
+                }
+            }
         }
     }
 }
@@ -220,6 +237,30 @@ mod tests {
         assert!(
             matches!(g.admit(&near), Admission::Accept(f) if (f.orientations[6].unwrap().w - 1.0).abs() < 1e-15)
         );
+    }
+
+    #[test]
+    fn seq_set_agrees_with_a_plain_set() {
+        // Increasing seqs with gaps of 0 to 2, checked at every step against
+        // a BTreeSet, and through its ranges as a resumed session reads them.
+        let mut s = SeqSet::default();
+        let mut plain = std::collections::BTreeSet::new();
+        let mut x = 0x2545_f491_u64;
+        let mut seq = 0;
+        for _ in 0..300 {
+            x ^= x << 13;
+            x ^= x >> 7;
+            x ^= x << 17;
+            seq += 1 + x % 3;
+            s.push(seq);
+            plain.insert(seq);
+            let resumed = SeqSet::from_ranges(s.ranges());
+            assert_eq!(resumed, s);
+            for n in 0..=seq + 2 {
+                assert_eq!(s.contains(n), plain.contains(&n), "{n}");
+            }
+            assert_eq!(s.last(), Some(seq));
+        }
     }
 
     #[test]
