@@ -48,7 +48,8 @@ where
     }
 }
 
-/// Encodes a `T` as tonic's prost encoder does, angles by hand.
+/// Encodes a `T` as tonic's prost encoder does, a stream's frames and
+/// angles by hand.
 #[derive(Debug, Clone)]
 pub struct StreamEncoder<T>(PhantomData<T>);
 
@@ -57,8 +58,14 @@ impl<T: Message + 'static> Encoder for StreamEncoder<T> {
     type Error = Status;
 
     fn encode(&mut self, item: T, buf: &mut EncodeBuf<'_>) -> Result<(), Status> {
-        if let Some(r) = (&item as &dyn Any).downcast_ref::<pb::JointAnglesResponse>()
+        let item_any = &item as &dyn Any;
+        if let Some(r) = item_any.downcast_ref::<pb::JointAnglesResponse>()
             && wire::encode_response(r, buf)
+        {
+            return Ok(());
+        }
+        if let Some(r) = item_any.downcast_ref::<pb::JointAnglesRequest>()
+            && wire::encode_request(r, buf)
         {
             return Ok(());
         }
@@ -81,10 +88,11 @@ impl<U: Message + Default + 'static> Decoder for SliceDecoder<U> {
         let len = buf.remaining();
         let decoded = if buf.chunk().len() == len {
             let mut fast: Option<U> = None;
-            if let Some(slot) =
-                (&mut fast as &mut dyn Any).downcast_mut::<Option<pb::JointAnglesRequest>>()
-            {
+            let slot = &mut fast as &mut dyn Any;
+            if let Some(slot) = slot.downcast_mut::<Option<pb::JointAnglesRequest>>() {
                 *slot = wire::decode_request(buf.chunk());
+            } else if let Some(slot) = slot.downcast_mut::<Option<pb::JointAnglesResponse>>() {
+                *slot = wire::decode_response(buf.chunk());
             }
             let item = match fast {
                 Some(item) => Ok(item),

@@ -1,0 +1,216 @@
+//! The frames a gateway sends: `JointAnglesRequest { frames: FrameBatch }`.
+
+use super::{
+    FRAME_MAX, Part, Reader, frame, frame_len, put_frame, put_scalar, put_varint, scalars,
+    varint_len,
+};
+use crate::grpc::pb;
+use prost::bytes::BufMut;
+
+fn segments(f: &pb::ImuFrame) -> [Option<&pb::Quaternion>; 7] {
+    [
+        f.pelvis.as_ref(),
+        f.left_thigh.as_ref(),
+        f.right_thigh.as_ref(),
+        f.left_shank.as_ref(),
+        f.right_shank.as_ref(),
+        f.left_foot.as_ref(),
+        f.right_foot.as_ref(),
+    ]
+}
+
+impl Part for pb::Quaternion {
+    fn len(&self) -> usize {
+        5 * [self.w, self.x, self.y, self.z]
+            .iter()
+            .filter(|&&v| v != 0.0)
+            .count()
+    }
+
+    fn put(&self, out: &mut [u8], at: &mut usize) {
+        for (key, v) in [
+            (0x0d, self.w),
+            (0x15, self.x),
+            (0x1d, self.y),
+            (0x25, self.z),
+        ] {
+            if v != 0.0 {
+                put_scalar(out, at, key, &v.to_le_bytes());
+            }
+        }
+    }
+}
+
+/// Encodes a request of frames as prost would, or returns `false` for a
+/// `start` (or no message), which prost then encodes.
+pub fn encode_request(r: &pb::JointAnglesRequest, buf: &mut impl BufMut) -> bool {
+    let Some(pb::joint_angles_request::Msg::Frames(b)) = &r.msg else {
+        return false;
+    };
+    let body: usize = b
+        .frames
+        .iter()
+        .map(|f| {
+            let n = frame_len(f.seq, f.timestamp_us, &segments(f));
+            1 + varint_len(n as u64) + n
+        })
+        .sum();
+    let mut head = [0u8; 11];
+    let mut at = 1;
+    head[0] = 0x12; // JointAnglesRequest.frames
+    put_varint(&mut head, &mut at, body as u64);
+    buf.put_slice(&head[..at]);
+    let mut out = [0u8; FRAME_MAX];
+    for f in &b.frames {
+        // FrameBatch.frames
+        let n = put_frame(0x0a, f.seq, f.timestamp_us, &segments(f), &mut out);
+        buf.put_slice(&out[..n]);
+    }
+    true
+}
+
+fn quaternion(bytes: &[u8]) -> Option<pb::Quaternion> {
+    // A sensor's four components, none of them zero: keys at fixed places.
+    if let Ok(b) = <&[u8; 20]>::try_from(bytes)
+        && [b[0], b[5], b[10], b[15]] == [0x0d, 0x15, 0x1d, 0x25]
+    {
+        let at = |i: usize| f32::from_le_bytes([b[i], b[i + 1], b[i + 2], b[i + 3]]);
+        return Some(pb::Quaternion {
+            w: at(1),
+            x: at(6),
+            y: at(11),
+            z: at(16),
+        });
+    }
+    scalars::<4, 4>(bytes, 5).map(|[w, x, y, z]| pb::Quaternion {
+        w: f32::from_le_bytes(w),
+        x: f32::from_le_bytes(x),
+        y: f32::from_le_bytes(y),
+        z: f32::from_le_bytes(z),
+    })
+}
+
+fn imu_frame(bytes: &[u8]) -> Option<pb::ImuFrame> {
+    let f = frame::<_, 7>(bytes, quaternion)?;
+    let mut m = pb::ImuFrame {
+        seq: f.seq,
+        timestamp_us: f.timestamp_us,
+        ..Default::default()
+    };
+    [
+        m.pelvis,
+        m.left_thigh,
+        m.right_thigh,
+        m.left_shank,
+        m.right_shank,
+        m.left_foot,
+        m.right_foot,
+    ] = f.parts;
+    Some(m)
+}
+
+/// Decodes a request of frames in its canonical form, or returns `None`
+/// (a `start`, unknown or repeated fields, anything malformed), which
+/// prost then decodes or refuses.
+pub fn decode_request(bytes: &[u8]) -> Option<pb::JointAnglesRequest> {
+    let mut r = Reader(bytes);
+    if r.byte()? != 0x12 {
+        return None; // JointAnglesRequest.frames
+    }
+    let mut batch = Reader(r.bytes()?);
+    if !r.is_empty() {
+        return None;
+    }
+    let mut frames = Vec::with_capacity(1);
+    while !batch.is_empty() {
+        if batch.byte()? != 0x0a {
+            return None; // FrameBatch.frames
+        }
+        frames.push(imu_frame(batch.bytes()?)?);
+    }
+    Some(pb::JointAnglesRequest {
+        msg: Some(pb::joint_angles_request::Msg::Frames(pb::FrameBatch {
+            frames,
+        })),
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::super::testing::{Rng, reads_as_prost, writes_as_prost};
+    use super::*;
+    use prost::Message;
+
+    fn quat(rng: &mut Rng) -> Option<pb::Quaternion> {
+        let mut v = || match rng.below(5) {
+            0 => 0.0,
+            1 => -0.0,
+            _ => rng.normal() as f32,
+        };
+        let q = pb::Quaternion {
+            w: v(),
+            x: v(),
+            y: v(),
+            z: v(),
+        };
+        (rng.below(5) != 0).then_some(q)
+    }
+
+    fn frames_request(rng: &mut Rng) -> pb::JointAnglesRequest {
+        let frames = (0..rng.below(4))
+            .map(|_| pb::ImuFrame {
+                seq: rng.varint_value(),
+                timestamp_us: rng.varint_value() as i64,
+                pelvis: quat(rng),
+                left_thigh: quat(rng),
+                right_thigh: quat(rng),
+                left_shank: quat(rng),
+                right_shank: quat(rng),
+                left_foot: quat(rng),
+                right_foot: quat(rng),
+            })
+            .collect();
+        pb::JointAnglesRequest {
+            msg: Some(pb::joint_angles_request::Msg::Frames(pb::FrameBatch {
+                frames,
+            })),
+        }
+    }
+
+    #[test]
+    fn frames_are_written_byte_for_byte_as_prost_writes_them() {
+        writes_as_prost(5, frames_request, encode_request);
+        let start = pb::JointAnglesRequest {
+            msg: Some(pb::joint_angles_request::Msg::Start(Default::default())),
+        };
+        let mut out = Vec::new();
+        assert!(!encode_request(&start, &mut out));
+        assert!(out.is_empty());
+    }
+
+    #[test]
+    fn frames_are_read_as_prost_reads_them_or_left_to_it() {
+        reads_as_prost(11, frames_request, decode_request);
+    }
+
+    #[test]
+    fn a_start_a_merge_and_an_unknown_field_are_left_to_prost() {
+        let start = pb::JointAnglesRequest {
+            msg: Some(pb::joint_angles_request::Msg::Start(Default::default())),
+        };
+        assert!(decode_request(&start.encode_to_vec()).is_none());
+        let one = frames_request(&mut Rng::new(3)).encode_to_vec();
+        // The oneof twice: prost merges the two batches.
+        let twice = [one.clone(), one.clone()].concat();
+        assert!(decode_request(&twice).is_none());
+        assert!(pb::JointAnglesRequest::decode(&twice[..]).is_ok());
+        // An unknown field after the batch: prost skips it.
+        let mut unknown = one.clone();
+        unknown.extend_from_slice(&[0x18, 0x01]);
+        assert!(decode_request(&unknown).is_none());
+        assert_eq!(
+            pb::JointAnglesRequest::decode(&unknown[..]).ok(),
+            pb::JointAnglesRequest::decode(&one[..]).ok()
+        );
+    }
+}
