@@ -17,7 +17,7 @@ use prost::bytes::Buf;
 use std::any::Any;
 use std::marker::PhantomData;
 use tonic::Status;
-use tonic::codec::{Codec, DecodeBuf, Decoder, EncodeBuf, Encoder};
+use tonic::codec::{BufferSettings, Codec, DecodeBuf, Decoder, EncodeBuf, Encoder};
 
 /// Named by `build.rs` for the generated client and server.
 #[derive(Debug, Clone)]
@@ -48,6 +48,20 @@ where
     }
 }
 
+/// Each stream's encode and decode buffer starts at this size, and grows
+/// for larger messages. tonic's default of 8 KiB makes each message of a
+/// live stream (about 200 bytes) land in fresh cache lines until the
+/// buffer wraps: 16 MiB walked through at 2,000 streams. A buffer of a
+/// few messages is reused from its start while it stays in the cache.
+const STREAM_BUFFER_BYTES: usize = 1024;
+
+/// tonic's default: an encoded batch of messages is sent at 32 KiB.
+const YIELD_THRESHOLD_BYTES: usize = 32 * 1024;
+
+fn buffer_settings() -> BufferSettings {
+    BufferSettings::new(STREAM_BUFFER_BYTES, YIELD_THRESHOLD_BYTES)
+}
+
 /// Encodes a `T` as tonic's prost encoder does, a stream's frames and
 /// angles by hand.
 #[derive(Debug, Clone)]
@@ -73,6 +87,10 @@ impl<T: Message + 'static> Encoder for StreamEncoder<T> {
         item.encode(buf)
             .expect("Message only errors if not enough space");
         Ok(())
+    }
+
+    fn buffer_settings(&self) -> BufferSettings {
+        buffer_settings()
     }
 }
 
@@ -109,5 +127,9 @@ impl<U: Message + Default + 'static> Decoder for SliceDecoder<U> {
         decoded
             .map(Some)
             .map_err(|e| Status::internal(e.to_string()))
+    }
+
+    fn buffer_settings(&self) -> BufferSettings {
+        buffer_settings()
     }
 }
