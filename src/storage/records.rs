@@ -264,7 +264,7 @@ impl FiguresBody {
 impl SessionBody {
     pub(super) fn new(s: &SessionState) -> SessionBody {
         SessionBody {
-            seen: s.gate.seen().ranges().to_vec(),
+            seen: s.gate.seen().ranges(),
             first_timestamp_us: s.first_timestamp_us,
             last_timestamp_us: s.last_timestamp_us,
             stats: (0..6)
