@@ -2,8 +2,7 @@
 //! AngleBatch }`.
 
 use super::{
-    FRAME_MAX, Part, Reader, frame, frame_len, once, put_frame, put_scalar, put_varint, scalars,
-    varint_len,
+    Part, Reader, frame, once, put_batch, put_field_into, put_scalar, scalars, varint_len,
 };
 use crate::grpc::pb;
 use prost::bytes::BufMut;
@@ -48,52 +47,28 @@ pub fn encode_response(r: &pb::JointAnglesResponse, buf: &mut impl BufMut) -> bo
     if !b.rejected.is_empty() || !b.heading.is_empty() {
         return false;
     }
-    let mut body = 0;
-    for f in &b.frames {
-        let n = frame_len(f.seq, f.timestamp_us, &joints(f));
-        body += 1 + varint_len(n as u64) + n;
-    }
+    let mut rest = 0;
     if b.duplicates != 0 {
-        body += 1 + varint_len(b.duplicates);
+        rest += 1 + varint_len(b.duplicates);
     }
     if !b.session_id.is_empty() {
-        body += 1 + varint_len(b.session_id.len() as u64) + b.session_id.len();
+        rest += 1 + varint_len(b.session_id.len() as u64) + b.session_id.len();
     }
     if b.durable_seq != 0 {
-        body += 1 + varint_len(b.durable_seq);
+        rest += 1 + varint_len(b.durable_seq);
     }
-    let mut head = [0u8; 11];
-    let mut at = 1;
-    head[0] = 0x0a; // JointAnglesResponse.angles
-    put_varint(&mut head, &mut at, body as u64);
-    buf.put_slice(&head[..at]);
-    let mut out = [0u8; FRAME_MAX];
-    for f in &b.frames {
-        // AngleBatch.frames
-        let n = put_frame(0x0a, f.seq, f.timestamp_us, &joints(f), &mut out);
-        buf.put_slice(&out[..n]);
-    }
-    let mut tail = [0u8; 22];
-    let mut at = 0;
+    let frames = b.frames.iter().map(|f| (f.seq, f.timestamp_us, joints(f)));
+    put_batch(buf, 0x0a, frames, rest); // JointAnglesResponse.angles
     if b.duplicates != 0 {
-        tail[at] = 0x18;
-        at += 1;
-        put_varint(&mut tail, &mut at, b.duplicates);
+        put_field_into(buf, 0x18, b.duplicates);
     }
     if !b.session_id.is_empty() {
-        tail[at] = 0x22;
-        at += 1;
-        put_varint(&mut tail, &mut at, b.session_id.len() as u64);
-        buf.put_slice(&tail[..at]);
+        put_field_into(buf, 0x22, b.session_id.len() as u64);
         buf.put_slice(b.session_id.as_bytes());
-        at = 0;
     }
     if b.durable_seq != 0 {
-        tail[at] = 0x28;
-        at += 1;
-        put_varint(&mut tail, &mut at, b.durable_seq);
+        put_field_into(buf, 0x28, b.durable_seq);
     }
-    buf.put_slice(&tail[..at]);
     true
 }
 

@@ -1,9 +1,6 @@
 //! The frames a gateway sends: `JointAnglesRequest { frames: FrameBatch }`.
 
-use super::{
-    FRAME_MAX, Part, Reader, frame, frame_len, put_frame, put_scalar, put_varint, scalars,
-    varint_len,
-};
+use super::{Part, Reader, frame, put_batch, put_scalar, scalars};
 use crate::grpc::pb;
 use prost::bytes::BufMut;
 
@@ -47,25 +44,11 @@ pub fn encode_request(r: &pb::JointAnglesRequest, buf: &mut impl BufMut) -> bool
     let Some(pb::joint_angles_request::Msg::Frames(b)) = &r.msg else {
         return false;
     };
-    let body: usize = b
+    let frames = b
         .frames
         .iter()
-        .map(|f| {
-            let n = frame_len(f.seq, f.timestamp_us, &segments(f));
-            1 + varint_len(n as u64) + n
-        })
-        .sum();
-    let mut head = [0u8; 11];
-    let mut at = 1;
-    head[0] = 0x12; // JointAnglesRequest.frames
-    put_varint(&mut head, &mut at, body as u64);
-    buf.put_slice(&head[..at]);
-    let mut out = [0u8; FRAME_MAX];
-    for f in &b.frames {
-        // FrameBatch.frames
-        let n = put_frame(0x0a, f.seq, f.timestamp_us, &segments(f), &mut out);
-        buf.put_slice(&out[..n]);
-    }
+        .map(|f| (f.seq, f.timestamp_us, segments(f)));
+    put_batch(buf, 0x12, frames, 0); // JointAnglesRequest.frames
     true
 }
 

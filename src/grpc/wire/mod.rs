@@ -20,6 +20,8 @@ mod frames;
 pub use angles::{decode_response, encode_response};
 pub use frames::{decode_request, encode_request};
 
+use prost::bytes::BufMut;
+
 fn varint_len(v: u64) -> usize {
     // One byte per started group of seven bits; zero takes one.
     (64 - (v | 1).leading_zeros() as usize).div_ceil(7)
@@ -35,8 +37,8 @@ fn put_varint(out: &mut [u8], at: &mut usize, mut v: u64) {
     *at += 1;
 }
 
-/// The most bytes one frame takes either way (199 for a frame of
-/// angles), with its key and length.
+/// More than the most bytes one frame takes either way, with its key and
+/// length (202 for a frame of angles).
 const FRAME_MAX: usize = 256;
 
 /// A message of fixed-width scalars inside a frame: a quaternion, or a
@@ -70,36 +72,56 @@ fn frame_len<P: Part>(seq: u64, timestamp_us: i64, parts: &[Option<&P>]) -> usiz
     n
 }
 
-/// Writes a frame as the field `key` of its batch (key, length, then the
-/// frame) into `out`; returns the bytes written.
-fn put_frame<P: Part>(
+/// Writes field `key` (wire type 0, or a length before its bytes) with
+/// value `v`.
+fn put_field(out: &mut [u8], at: &mut usize, key: u8, v: u64) {
+    out[*at] = key;
+    *at += 1;
+    put_varint(out, at, v);
+}
+
+/// [`put_field`] straight into the message's buffer.
+fn put_field_into(buf: &mut impl BufMut, key: u8, v: u64) {
+    let mut out = [0u8; 11];
+    let mut at = 0;
+    put_field(&mut out, &mut at, key, v);
+    buf.put_slice(&out[..at]);
+}
+
+/// Writes field `key` of a message as a batch of frames (the batch's
+/// field 1), given as seq, time stamp and parts, followed by `rest`
+/// bytes that the caller writes after it.
+fn put_batch<'a, P: Part + 'a, const N: usize>(
+    buf: &mut impl BufMut,
     key: u8,
-    seq: u64,
-    timestamp_us: i64,
-    parts: &[Option<&P>],
-    out: &mut [u8; FRAME_MAX],
-) -> usize {
-    out[0] = key;
-    let mut at = 1;
-    put_varint(out, &mut at, frame_len(seq, timestamp_us, parts) as u64);
-    if seq != 0 {
-        out[at] = 0x08;
-        at += 1;
-        put_varint(out, &mut at, seq);
+    frames: impl Iterator<Item = (u64, i64, [Option<&'a P>; N])> + Clone,
+    rest: usize,
+) {
+    let body: usize = frames
+        .clone()
+        .map(|(seq, t, parts)| {
+            let n = frame_len(seq, t, &parts);
+            1 + varint_len(n as u64) + n
+        })
+        .sum();
+    put_field_into(buf, key, (body + rest) as u64);
+    let mut out = [0u8; FRAME_MAX];
+    for (seq, t, parts) in frames {
+        let mut at = 0;
+        put_field(&mut out, &mut at, 0x0a, frame_len(seq, t, &parts) as u64);
+        if seq != 0 {
+            put_field(&mut out, &mut at, 0x08, seq);
+        }
+        if t != 0 {
+            put_field(&mut out, &mut at, 0x10, t as u64);
+        }
+        for (tag, p) in (3u8..).zip(parts) {
+            let Some(p) = p else { continue };
+            put_field(&mut out, &mut at, (tag << 3) | 2, p.len() as u64);
+            p.put(&mut out, &mut at);
+        }
+        buf.put_slice(&out[..at]);
     }
-    if timestamp_us != 0 {
-        out[at] = 0x10;
-        at += 1;
-        put_varint(out, &mut at, timestamp_us as u64);
-    }
-    for (tag, p) in (3u8..).zip(parts) {
-        let Some(p) = p else { continue };
-        out[at] = (tag << 3) | 2;
-        out[at + 1] = p.len() as u8;
-        at += 2;
-        p.put(out, &mut at);
-    }
-    at
 }
 
 /// A reader over one message's bytes; every method answers `None` where
