@@ -161,6 +161,7 @@ struct State {
 
 /// The angles of one batch, as the answer to it.
 fn answer(live: &mut Live, batch: &pb::FrameBatch, first: bool) -> pb::AngleBatch {
+    live.prefetch();
     let mut out = pb::AngleBatch {
         frames: Vec::with_capacity(batch.frames.len()),
         session_id: if first {

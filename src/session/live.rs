@@ -147,6 +147,18 @@ impl Live {
         &self.span
     }
 
+    /// Asks for the memory a frame touches (the seq set, counts and
+    /// statistics, the solver, the end of the unsaved frames) at once,
+    /// before a batch: see [`crate::sys::prefetch`].
+    pub fn prefetch(&self) {
+        use crate::sys::prefetch::{prefetch, prefetch_bytes};
+        prefetch(&self.record.state.gate, 64);
+        prefetch(&self.record.state.stats, 512);
+        prefetch(&self.solver, 512);
+        let end = self.pending.as_ptr().wrapping_add(self.pending.len());
+        prefetch_bytes(end.cast(), size_of::<StoredFrame>());
+    }
+
     /// One frame through the session's rules; an accepted one is kept
     /// for the next checkpoint.
     pub fn ingest(&mut self, raw: &RawFrame) -> Ingested {

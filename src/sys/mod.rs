@@ -1,8 +1,9 @@
-//! What the service needs from the operating system: the clock, the async
-//! runtime and thread priorities.
+//! What the service needs from the operating system and the machine: the
+//! clock, the async runtime, thread priorities and cache prefetching.
 
 pub mod clock;
 pub mod metrics;
+pub mod prefetch;
 pub mod priority;
 mod runtime;
 
