@@ -4,7 +4,7 @@ use anyhow::{Context, Result, bail};
 use clap::Args;
 use gaitq::analysis::Window;
 use gaitq::grpc::client::{CalibrationRequest, Credentials};
-use gaitq::kinematics::{CalibrationMethod, CalibrationOptions, ForwardAxis};
+use gaitq::kinematics::{CalibrationMethod, CalibrationOptions, ForwardAxis, LegHeadings};
 use gaitq::model::Recording;
 use gaitq::storage::DatabaseUrl;
 use std::fs::File;
@@ -25,12 +25,16 @@ pub struct CalibrationArgs {
     /// (with a warning) instead of failing.
     #[arg(long)]
     pub fallback_to_static: bool,
-    /// Walking: do not trust the sensors' headings against each other (6-D
-    /// fusion, disturbed magnetometers); the legs are linked through the
-    /// hips, the pelvis's heading comes from the declared axis. The hips'
-    /// link assumes hip adduction does not follow flexion, which real gait
-    /// breaks in part (README.md, "Walking calibration").
-    #[arg(long)]
+    /// Walking: the legs' headings against the pelvis sensor's. auto:
+    /// trusted, unless a knee's or ankle's two sensors disagree by more
+    /// than 30° (6-D fusion): then independent. independent: linked through
+    /// the hips, assuming hip adduction does not follow flexion (real gait
+    /// breaks that in part: README.md, "Walking calibration"), with the
+    /// pelvis's heading from the declared axis. trusted: the magnetometers'.
+    #[arg(long, value_name = "HOW", default_value = "auto", value_parser = parse_leg_headings)]
+    pub leg_headings: LegHeadings,
+    /// Walking: the same as --leg-headings independent.
+    #[arg(long, conflicts_with = "leg_headings")]
     pub independent_headings: bool,
     /// Calibrate on the first S seconds of the recording (the still N-pose).
     #[arg(long, value_name = "S", default_value_t = 2.0, conflicts_with_all = ["npose_from", "npose_to"])]
@@ -67,12 +71,20 @@ impl CalibrationArgs {
         }
     }
 
+    fn leg_headings(&self) -> LegHeadings {
+        if self.independent_headings {
+            LegHeadings::Independent
+        } else {
+            self.leg_headings
+        }
+    }
+
     pub fn options(&self) -> CalibrationOptions {
         CalibrationOptions {
             pelvis_forward_axis: self.pelvis_forward_axis,
             stillness_limit_deg: self.stillness_limit_deg,
             fallback_to_static: self.fallback_to_static,
-            independent_headings: self.independent_headings,
+            leg_headings: self.leg_headings(),
             ..CalibrationOptions::default()
         }
     }
@@ -112,9 +124,16 @@ impl CalibrationArgs {
             pelvis_forward_axis: self.pelvis_forward_axis.to_string(),
             npose_seconds,
             fallback_to_static: self.fallback_to_static,
-            independent_headings: self.independent_headings,
+            leg_headings: self.leg_headings(),
         })
     }
+}
+
+fn parse_leg_headings(s: &str) -> Result<LegHeadings, String> {
+    LegHeadings::ALL
+        .into_iter()
+        .find(|h| h.name() == s)
+        .ok_or_else(|| format!("unknown leg headings `{s}` (auto, trusted, independent)"))
 }
 
 fn parse_method(s: &str) -> Result<CalibrationMethod, String> {

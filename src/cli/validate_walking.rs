@@ -5,9 +5,9 @@
 use anyhow::Result;
 use clap::Args;
 use gaitq::analysis::{Window, solve_recording, walking_window};
-use gaitq::kinematics::CalibrationOptions;
 use gaitq::kinematics::metrics::rmse;
 use gaitq::kinematics::{AngleKind, Joint};
+use gaitq::kinematics::{CalibrationOptions, LegHeadings};
 use gaitq::model::AngleSeries;
 use gaitq::sim::{Motion, SimOptions, simulate};
 use std::fmt::Write as _;
@@ -25,12 +25,12 @@ pub struct WalkingArgs {
 const NPOSE_S: f64 = 2.0;
 const WALK_S: f64 = 20.0;
 
-/// One row of the table: a name, the recordings that make it, and whether
-/// the walking calibration is told the headings are independent (6-D).
+/// One row of the table: a name, the recordings that make it, and how the
+/// walking calibration ties the legs' headings to the pelvis sensor's.
 struct Scenario {
     name: &'static str,
     cases: Vec<SimOptions>,
-    independent: bool,
+    headings: LegHeadings,
 }
 
 fn scenarios(noise_per_axis: f64, seeds: u64) -> Vec<Scenario> {
@@ -76,6 +76,11 @@ fn scenarios(noise_per_axis: f64, seeds: u64) -> Vec<Scenario> {
         measured_hip_adduction: true,
         ..disturbed.clone()
     };
+    let six_d = SimOptions {
+        mag_offset_deg: 180.0,
+        mag_drift_deg_per_min: 0.5,
+        ..base.clone()
+    };
     let crooked = SimOptions {
         forward_axis_error_deg: 20.0,
         lopsided: true,
@@ -83,17 +88,17 @@ fn scenarios(noise_per_axis: f64, seeds: u64) -> Vec<Scenario> {
     };
     vec![
         Scenario {
-            independent: false,
+            headings: LegHeadings::Auto,
             name: "pelvis axis 20–180° off, gait and sit-to-stand",
             cases: short(false),
         },
         Scenario {
-            independent: false,
+            headings: LegHeadings::Auto,
             name: "the same, lopsided",
             cases: short(true),
         },
         Scenario {
-            independent: false,
+            headings: LegHeadings::Auto,
             name: "drift ±0.5°/min per sensor, 10 min with turns",
             cases: long(SimOptions {
                 mag_drift_deg_per_min: 0.5,
@@ -101,47 +106,48 @@ fn scenarios(noise_per_axis: f64, seeds: u64) -> Vec<Scenario> {
             }),
         },
         Scenario {
-            independent: false,
+            headings: LegHeadings::Auto,
             name: "offsets ±10° + drift ±0.5°/min, 10 min with turns",
             cases: long(disturbed.clone()),
         },
         Scenario {
-            independent: true,
-            name: "the same, --independent-headings",
+            headings: LegHeadings::Independent,
+            name: "the same, --leg-headings independent",
             cases: long(disturbed.clone()),
         },
         Scenario {
-            independent: false,
+            headings: LegHeadings::Auto,
             name: "the same + pelvis axis 20° off + lopsided",
             cases: long(crooked.clone()),
         },
         Scenario {
-            independent: true,
-            name: "the same, --independent-headings",
+            headings: LegHeadings::Independent,
+            name: "the same, --leg-headings independent",
             cases: long(crooked),
         },
         Scenario {
-            independent: true,
-            name: "6-D fusion: offsets ±180°, drift ±0.5°/min, 10 min (--independent-headings)",
-            cases: long(SimOptions {
-                mag_offset_deg: 180.0,
-                mag_drift_deg_per_min: 0.5,
-                ..base.clone()
-            }),
+            headings: LegHeadings::Auto,
+            name: "6-D fusion: offsets ±180°, drift ±0.5°/min, 10 min",
+            cases: long(six_d.clone()),
         },
         Scenario {
-            independent: false,
+            headings: LegHeadings::Trusted,
+            name: "the same, --leg-headings trusted",
+            cases: long(six_d),
+        },
+        Scenario {
+            headings: LegHeadings::Auto,
             name: "offsets ±10° + drift, hip adduction as in measured gait",
             cases: long(measured.clone()),
         },
         Scenario {
-            independent: true,
-            name: "the same, --independent-headings",
+            headings: LegHeadings::Independent,
+            name: "the same, --leg-headings independent",
             cases: long(measured),
         },
         Scenario {
-            independent: true,
-            name: "6-D fusion, hip adduction as in measured gait (--independent-headings)",
+            headings: LegHeadings::Auto,
+            name: "6-D fusion, hip adduction as in measured gait",
             cases: long(SimOptions {
                 mag_offset_deg: 180.0,
                 mag_drift_deg_per_min: 0.5,
@@ -150,7 +156,7 @@ fn scenarios(noise_per_axis: f64, seeds: u64) -> Vec<Scenario> {
             }),
         },
         Scenario {
-            independent: false,
+            headings: LegHeadings::Auto,
             name: "a 20° heading step of one sensor at 5 min",
             cases: long(SimOptions {
                 mag_step: Some((20.0, 300.0)),
@@ -158,7 +164,7 @@ fn scenarios(noise_per_axis: f64, seeds: u64) -> Vec<Scenario> {
             }),
         },
         Scenario {
-            independent: false,
+            headings: LegHeadings::Auto,
             name: "60 s standing still at 4 min (drift, lopsided)",
             cases: long(SimOptions {
                 stand_still: Some((240.0, 60.0)),
@@ -168,7 +174,7 @@ fn scenarios(noise_per_axis: f64, seeds: u64) -> Vec<Scenario> {
             }),
         },
         Scenario {
-            independent: false,
+            headings: LegHeadings::Auto,
             name: "no disturbance",
             cases: (1..=seeds)
                 .flat_map(|seed| {
@@ -212,21 +218,24 @@ pub fn walking(a: &WalkingArgs) -> Result<()> {
     );
     let _ = writeln!(
         s,
-        "  {:<84} {:>7} {:>14} {:>14} {:>7}",
-        "scenario", "cases", "static", "walking", "warned"
+        "  {:<84} {:>7} {:>14} {:>14} {:>7} {:>7}",
+        "scenario", "cases", "static", "walking", "warned", "linked"
     );
     let options = CalibrationOptions::default();
     for sc in scenarios(per_axis, a.seeds) {
         let (mut fixed, mut walked) = ((f64::INFINITY, 0f64), (f64::INFINITY, 0f64));
-        // The cases whose calibration warns that a joint's sensors disagree.
-        let mut warned = 0;
+        // The cases whose calibration warns that a joint's sensors disagree
+        // (the legs' headings trusted), and those that linked the legs
+        // through the hips.
+        let (mut warned, mut linked) = (0, 0);
         for opt in &sc.cases {
             let sim = simulate(opt);
             let (_, f) = solve_recording(&sim.recording, Window::FirstSeconds(NPOSE_S), &options)?;
             let (window, mut walking) = walking_window(&sim.recording, NPOSE_S, WALK_S, &options);
-            walking.independent_headings = sc.independent;
+            walking.leg_headings = sc.headings;
             let (cal, w) = solve_recording(&sim.recording, window, &walking)?;
             warned += usize::from(cal.warns_sensors_disagree());
+            linked += usize::from(cal.walking.as_ref().is_some_and(|w| w.legs_linked));
             let (f, w) = (worst_rmse(&sim.truth, &f)?, worst_rmse(&sim.truth, &w)?);
             fixed = (fixed.0.min(f), fixed.1.max(f));
             walked = (walked.0.min(w), walked.1.max(w));
@@ -234,17 +243,13 @@ pub fn walking(a: &WalkingArgs) -> Result<()> {
         let range = |(lo, hi): (f64, f64)| format!("{lo:.2}–{hi:.2}");
         let _ = writeln!(
             s,
-            "  {:<84} {:>7} {:>14} {:>14} {:>7}",
+            "  {:<84} {:>7} {:>14} {:>14} {:>7} {:>7}",
             sc.name,
             sc.cases.len(),
             range(fixed),
             range(walked),
-            // Given only when the legs' headings are trusted.
-            if sc.independent {
-                "—".to_owned()
-            } else {
-                warned.to_string()
-            }
+            warned,
+            linked
         );
     }
     print!("{s}");

@@ -56,6 +56,7 @@ pub fn summary(a: &Analysis, source: &str) -> Value {
                 "npose_frames": w.npose_frames,
                 "movement_frames": w.movement_frames,
                 "declared_axis_error_deg": w.declared_axis_error_deg,
+                "legs_linked": w.legs_linked,
                 "knees": w.knees.iter().map(|k| json!({
                     "side": k.side.name(),
                     "hinge_fit": k.hinge_fit,

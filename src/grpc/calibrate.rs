@@ -10,7 +10,9 @@ use super::error::ServiceError;
 use super::inbound::{Batches, first_start};
 use super::lifecycle::SHUTDOWN_MESSAGE;
 use super::pb;
-use crate::kinematics::{Calibration, CalibrationMethod, CalibrationOptions, ForwardAxis};
+use crate::kinematics::{
+    Calibration, CalibrationMethod, CalibrationOptions, ForwardAxis, LegHeadings,
+};
 use crate::session::open::validate_patient_id;
 use crate::session::{Admission, FrameGate, RawFrame};
 use crate::storage::{Action, AuditEvent};
@@ -179,6 +181,17 @@ fn calibration_options(start: &pb::CalibrationStart) -> Result<CalibrationOption
             ));
         }
     };
+    let leg_headings = match pb::LegHeadings::try_from(start.leg_headings) {
+        Ok(pb::LegHeadings::Auto) => LegHeadings::Auto,
+        Ok(pb::LegHeadings::Independent) => LegHeadings::Independent,
+        Ok(pb::LegHeadings::Trusted) => LegHeadings::Trusted,
+        Err(_) => {
+            return Err(ServiceError::invalid(
+                "start.leg_headings",
+                format!("unknown leg headings {}", start.leg_headings),
+            ));
+        }
+    };
     let pelvis_forward_axis = match start.pelvis_forward_axis.trim() {
         "" => ForwardAxis::plus_z(),
         s => s
@@ -208,7 +221,7 @@ fn calibration_options(start: &pb::CalibrationStart) -> Result<CalibrationOption
         reference_pose,
         npose_frames: 0,
         fallback_to_static: start.fallback_to_static,
-        independent_headings: start.independent_headings,
+        leg_headings,
         rate_hz: CalibrationOptions::default().rate_hz,
     })
 }

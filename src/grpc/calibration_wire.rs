@@ -106,6 +106,7 @@ fn walking_fit_from_pb(w: &pb::WalkingFit) -> crate::kinematics::WalkingFit {
         npose_frames: w.npose_frames as usize,
         movement_frames: w.movement_frames as usize,
         declared_axis_error_deg: w.declared_axis_error_deg,
+        legs_linked: w.legs_linked,
         heading: crate::kinematics::heading::HeadingModel {
             sensor_heading_rad: std::array::from_fn(|i| {
                 w.sensor_heading_deg
@@ -137,6 +138,7 @@ fn walking_fit(w: &crate::kinematics::WalkingFit) -> pb::WalkingFit {
         npose_frames: w.npose_frames as u32,
         movement_frames: w.movement_frames as u32,
         declared_axis_error_deg: w.declared_axis_error_deg,
+        legs_linked: w.legs_linked,
         sensor_heading_deg: w
             .heading
             .sensor_heading_rad

@@ -30,8 +30,8 @@ pub struct CalibrationRequest {
     pub npose_seconds: f64,
     /// Walking: use the N-pose method when the movement cannot calibrate.
     pub fallback_to_static: bool,
-    /// Walking: the sensors' headings disagree arbitrarily (6-D fusion).
-    pub independent_headings: bool,
+    /// Walking: how the legs' headings are tied to the pelvis sensor's.
+    pub leg_headings: crate::kinematics::LegHeadings,
 }
 
 impl Default for CalibrationRequest {
@@ -41,7 +41,7 @@ impl Default for CalibrationRequest {
             pelvis_forward_axis: "+z".into(),
             npose_seconds: 2.0,
             fallback_to_static: false,
-            independent_headings: false,
+            leg_headings: Default::default(),
         }
     }
 }
@@ -51,7 +51,7 @@ pub fn calibration_start_for(
     patient_id: &str,
     request: &CalibrationRequest,
 ) -> pb::CalibrationStart {
-    use crate::kinematics::CalibrationMethod;
+    use crate::kinematics::{CalibrationMethod, LegHeadings};
     let method = match request.method {
         CalibrationMethod::NPose => pb::CalibrationMethod::NPose,
         CalibrationMethod::Walking => pb::CalibrationMethod::Walking,
@@ -63,7 +63,11 @@ pub fn calibration_start_for(
             CalibrationMethod::NPose => 0.0,
         },
         fallback_to_static: request.fallback_to_static,
-        independent_headings: request.independent_headings,
+        leg_headings: match request.leg_headings {
+            LegHeadings::Auto => pb::LegHeadings::Auto,
+            LegHeadings::Independent => pb::LegHeadings::Independent,
+            LegHeadings::Trusted => pb::LegHeadings::Trusted,
+        } as i32,
         ..calibration_start(patient_id, &request.pelvis_forward_axis)
     }
 }

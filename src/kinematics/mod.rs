@@ -39,7 +39,7 @@ mod turn_rate;
 pub use angles::{FrameAngles, JointAngles, SensorFrame};
 pub use calibration::{
     Calibration, CalibrationError, CalibrationMethod, CalibrationOptions, ForwardAxis, KneeFit,
-    ReferencePose, SensorQuality, WalkingFit,
+    LegHeadings, ReferencePose, SensorQuality, WalkingFit,
 };
 pub use rotation::{Axis, Sequence};
 pub use skeleton::{AngleKind, Joint, JointKind, SEGMENTS, Segment, Side};

@@ -52,6 +52,10 @@ struct WalkingBody {
     npose_frames: usize,
     movement_frames: usize,
     declared_axis_error_deg: Option<f64>,
+    /// Absent in calibrations stored before it was recorded: read as
+    /// trusted, the default then.
+    #[serde(default)]
+    legs_linked: bool,
     sensor_heading_rad: [f64; 7],
     /// Per joint: the mean (w sin d, w cos d) of the calibration's movement.
     anchor: [(f64, f64); 6],
@@ -72,6 +76,7 @@ impl WalkingBody {
             npose_frames: w.npose_frames,
             movement_frames: w.movement_frames,
             declared_axis_error_deg: w.declared_axis_error_deg,
+            legs_linked: w.legs_linked,
             sensor_heading_rad: w.heading.sensor_heading_rad,
             anchor: w.heading.anchor,
         }
@@ -92,6 +97,7 @@ impl WalkingBody {
             npose_frames: self.npose_frames,
             movement_frames: self.movement_frames,
             declared_axis_error_deg: self.declared_axis_error_deg,
+            legs_linked: self.legs_linked,
             heading: HeadingModel {
                 sensor_heading_rad: self.sensor_heading_rad,
                 anchor: self.anchor,

@@ -107,6 +107,24 @@ async fn refusals_carry_their_reason_and_field(b: Backend) {
     );
 
     let rec = fixture("synthetic/gait_noisefree.csv");
+    let start = pb::CalibrationStart {
+        method: pb::CalibrationMethod::Walking as i32,
+        leg_headings: 7,
+        ..gaitq::grpc::requests::calibration_start("p-err", "")
+    };
+    let frames = imu_frames(&rec, rec.window(0.0, 2.0));
+    let s = client
+        .calibrate(tokio_stream::iter(
+            gaitq::grpc::requests::calibrate_requests(start, &frames, 5),
+        ))
+        .await
+        .unwrap_err();
+    expect(
+        &s,
+        Code::InvalidArgument,
+        "INVALID_FIELD",
+        "start.leg_headings",
+    );
     calibrate_on(&app, "p-err", &rec).await;
     let s = stream_error(&app, vec![frames_request(imu_frames(&rec, 0..1))]).await;
     expect(&s, Code::InvalidArgument, "STREAM_PROTOCOL", "msg");

@@ -284,6 +284,53 @@ async fn a_walking_session_through_the_service_equals_offline(b: Backend) {
 
 both_backends!(a_walking_session_through_the_service_equals_offline);
 
+/// 6-D fusion (every sensor's heading anywhere) calibrated over gRPC with
+/// the default leg headings: the server links the legs through the hips,
+/// as offline, says so in the calibration and keeps it in storage.
+async fn a_six_d_calibration_links_the_legs_and_says_so(b: Backend) {
+    let Some(app) = spawn_app(b).await else {
+        return;
+    };
+    let sim = simulate(&SimOptions {
+        duration_s: NPOSE_S + WALK_S,
+        noise_deg: NOISE_PER_AXIS_DEG,
+        mag_offset_deg: 180.0,
+        seed: 4,
+        ..SimOptions::default()
+    });
+    let rec = &sim.recording;
+    let (window, options) = walking_window(rec, NPOSE_S, WALK_S, &CalibrationOptions::default());
+    let (offline, _) = solve_recording(&as_on_the_wire(rec), window, &options).unwrap();
+    assert!(offline.walking.as_ref().unwrap().legs_linked);
+    let cal = calibrate_walking(&app, "p-6d", rec, window).await;
+    assert!(
+        cal.walking.as_ref().unwrap().legs_linked,
+        "{:?}",
+        cal.warnings
+    );
+    assert!(
+        cal.warnings
+            .iter()
+            .any(|w| w.contains("linked to the pelvis through the hips")),
+        "{:?}",
+        cal.warnings
+    );
+    assert!((cal.heading_deg - offline.heading_rad.to_degrees()).abs() < 1e-3);
+    let stored = app
+        .client
+        .clone()
+        .get_calibration(pb::GetCalibrationRequest {
+            calibration_id: cal.calibration_id.clone(),
+        })
+        .await
+        .unwrap()
+        .into_inner();
+    assert_eq!(stored.walking, cal.walking);
+    app.finish().await;
+}
+
+both_backends!(a_six_d_calibration_links_the_legs_and_says_so);
+
 /// Ten minutes of gait with a turn round every minute, 1° noise.
 fn ten_minutes(opt: SimOptions) -> SimOptions {
     SimOptions {
@@ -397,6 +444,8 @@ fn the_real_xsens_trial_keeps_its_sagittal_angles_with_the_walking_calibration()
     // Its sensors' magnetometers agree: the knees' offsets are within 2.8°.
     assert!(!cal.warns_sensors_disagree(), "{:?}", cal.warnings);
     let fit = cal.walking.expect("a walking fit");
+    // So by default its legs' headings are trusted, not linked by the hips.
+    assert!(!fit.legs_linked);
     assert!(
         fit.knees
             .iter()
@@ -420,24 +469,36 @@ fn the_real_xsens_trial_keeps_its_sagittal_angles_with_the_walking_calibration()
 }
 
 /// Heading offsets at calibration (magnetometers disagreeing from the
-/// start) and 6-D fusion (headings anywhere): with `independent_headings`
-/// the legs are linked through the hips and within the targets,
-/// also with the pelvis sensor 20° off and lopsided gait; with the legs'
-/// headings trusted, the offsets between the legs stay (up to 2.3°).
+/// start) and 6-D fusion (headings anywhere). By default (`Auto`) the legs'
+/// headings are trusted while the knees' and ankles' sensors disagree by
+/// less than 30°, and the offsets between the legs stay (up to 2.3°);
+/// beyond, as in 6-D fusion, the legs are linked through the hips, which
+/// `Independent` always does: within the targets, also with the
+/// pelvis sensor 20° off and lopsided gait.
 #[test]
 fn heading_offsets_at_calibration_are_corrected() {
-    for (name, mag_offset_deg, independent, crooked, static_at_least, walking_at_most) in [
-        ("offsets ±10°, trusted", 10.0, false, false, 3.5, 2.5),
-        ("offsets ±10°, independent", 10.0, true, false, 3.5, 1.5),
+    use gaitq::kinematics::LegHeadings::{Auto, Independent};
+    for (name, mag_offset_deg, headings, crooked, linked, static_at_least, walking_at_most) in [
+        ("offsets ±10°, auto", 10.0, Auto, false, false, 3.5, 2.5),
+        (
+            "offsets ±10°, independent",
+            10.0,
+            Independent,
+            false,
+            true,
+            3.5,
+            1.5,
+        ),
         (
             "offsets ±10°, pelvis 20° off, lopsided, independent",
             10.0,
+            Independent,
             true,
             true,
             5.0,
             2.0,
         ),
-        ("6-D, ±180°, independent", 180.0, true, false, 20.0, 1.5),
+        ("6-D, ±180°, auto", 180.0, Auto, false, true, 20.0, 1.5),
     ] {
         for seed in [1, 2] {
             let sim = simulate(&ten_minutes(SimOptions {
@@ -452,13 +513,15 @@ fn heading_offsets_at_calibration_are_corrected() {
             let (_, fixed) =
                 solve_recording(&sim.recording, Window::FirstSeconds(NPOSE_S), &options).unwrap();
             let (window, mut walking) = walking_window(&sim.recording, NPOSE_S, WALK_S, &options);
-            walking.independent_headings = independent;
+            walking.leg_headings = headings;
             let (cal, walked) = solve_recording(&sim.recording, window, &walking).unwrap();
+            let fit = cal.walking.as_ref().expect("a walking calibration");
+            assert_eq!(fit.legs_linked, linked, "{name}: {:?}", cal.warnings);
             // Trusting the legs' headings, the calibration says the
             // sensors disagree (every seed here has a joint more than 5°
             // off); linking them, it need not.
             let disagree = cal.warns_sensors_disagree();
-            assert_eq!(disagree, !independent, "{name}: {:?}", cal.warnings);
+            assert_eq!(disagree, !linked, "{name}: {:?}", cal.warnings);
             let (fixed, walked) = (
                 worst_rmse(&sim.truth, &fixed),
                 worst_rmse(&sim.truth, &walked),

@@ -43,6 +43,40 @@ impl CalibrationMethod {
     }
 }
 
+/// For a walking calibration: how the legs' sensors' headings are tied to
+/// the pelvis sensor's (`docs/CONVENTIONS.md`, "Walking calibration", 4).
+/// From orientations alone that takes an assumption.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, Default)]
+pub enum LegHeadings {
+    /// Trusted, unless a knee's or ankle's two sensors disagree by more
+    /// than 30°, which 9-D magnetometers do not (6-D fusion, a badly
+    /// disturbed field): then linked through the hips, with a warning.
+    #[default]
+    Auto,
+    /// Always trusted (9-D magnetometers).
+    Trusted,
+    /// Always linked through the hips (6-D fusion): hip adduction is
+    /// assumed not to follow flexion in the walk, and the pelvis's heading
+    /// comes from the declared axis.
+    Independent,
+}
+
+impl LegHeadings {
+    pub const ALL: [LegHeadings; 3] = [
+        LegHeadings::Auto,
+        LegHeadings::Trusted,
+        LegHeadings::Independent,
+    ];
+
+    pub const fn name(self) -> &'static str {
+        match self {
+            LegHeadings::Auto => "auto",
+            LegHeadings::Trusted => "trusted",
+            LegHeadings::Independent => "independent",
+        }
+    }
+}
+
 /// The pelvis sensor's axis that points where the subject faces, in sensor
 /// coordinates: a signed axis (`+z`, `-x`, …) or any unit vector (`0,0.1,1`).
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -180,12 +214,9 @@ pub struct CalibrationOptions {
     /// For [`CalibrationMethod::Walking`]: when the movement cannot
     /// calibrate, use the N-pose method (with a warning) instead of failing.
     pub fallback_to_static: bool,
-    /// For [`CalibrationMethod::Walking`]: the sensors' headings are not to
-    /// be trusted against each other (6-D fusion, or a field that disturbs
-    /// the magnetometers): each leg is then linked to the pelvis sensor
-    /// through its hip (assuming hip adduction does not follow flexion in
-    /// the walk), and the pelvis's heading comes from the declared axis.
-    pub independent_headings: bool,
+    /// For [`CalibrationMethod::Walking`]: whether the legs' headings
+    /// against the pelvis sensor's are trusted or linked through the hips.
+    pub leg_headings: LegHeadings,
     /// For [`CalibrationMethod::Walking`]: the frames' rate, Hz (the
     /// movement's stillness test needs time).
     pub rate_hz: f64,
@@ -204,7 +235,7 @@ impl Default for CalibrationOptions {
             reference_pose: ReferencePose::default(),
             npose_frames: 0,
             fallback_to_static: false,
-            independent_headings: false,
+            leg_headings: LegHeadings::Auto,
             rate_hz: 60.0,
         }
     }

@@ -21,7 +21,7 @@ pub use super::hinge::{
 use super::body_frame;
 use super::hinge::{gravity_offset, heading_offset, hip_offset, knee_fit, leg};
 use super::n_pose::{StillWindow, calibration, declared_heading, n_pose, still_means};
-use super::{Calibration, CalibrationError, CalibrationMethod, CalibrationOptions};
+use super::{Calibration, CalibrationError, CalibrationMethod, CalibrationOptions, LegHeadings};
 use crate::kinematics::Quat;
 use crate::kinematics::angles::SensorFrame;
 use crate::kinematics::heading::{HeadingModel, HeadingSettings, anchors, wrap_pi};
@@ -41,6 +41,11 @@ const WARN_DISAGREEMENT_DEG: f64 = 5.0;
 /// ([`Calibration::warns_sensors_disagree`]).
 const SENSORS_DISAGREE: &str = "sensors' headings disagree";
 
+/// [`LegHeadings::Auto`] links the legs through the hips when a knee's or
+/// ankle's two sensors disagree by more than this (degrees): magnetometers
+/// misled by ±10° each give up to 20°, 6-D fusion anything.
+pub const AUTO_LINK_DEG: f64 = 30.0;
+
 /// What a walking calibration found.
 #[derive(Clone, Debug, PartialEq)]
 pub struct WalkingFit {
@@ -52,6 +57,9 @@ pub struct WalkingFit {
     /// degrees; `None` when the declared axis points too near vertical to
     /// define one.
     pub declared_axis_error_deg: Option<f64>,
+    /// Whether the legs' headings were linked to the pelvis sensor's
+    /// through the hips ([`LegHeadings`]) rather than trusted.
+    pub legs_linked: bool,
     /// Every sensor's heading relative to the pelvis sensor's, and the
     /// per-joint anchors, for heading correction while streaming.
     pub heading: HeadingModel,
@@ -61,12 +69,17 @@ impl WalkingFit {
     /// The fit as a clinician reads it, a line per figure.
     pub fn lines(&self) -> Vec<String> {
         let mut out = vec![format!(
-            "walking: N-pose {} frames, movement {} frames; declared pelvis axis {}",
+            "walking: N-pose {} frames, movement {} frames; declared pelvis axis {}; legs' headings {}",
             self.npose_frames,
             self.movement_frames,
             match self.declared_axis_error_deg {
                 Some(d) => format!("{d:+.1}° off the knees' heading"),
                 None => "too near vertical to compare".into(),
+            },
+            if self.legs_linked {
+                "linked through the hips (to the declared axis, so the axis is not checked)"
+            } else {
+                "trusted"
             }
         )];
         let offsets: Vec<String> = SEGMENTS
@@ -132,22 +145,23 @@ pub(super) fn walking(
     let (still, movement) = frames.split_at(npose);
     let mut window = still_means(still, options)?;
     let declared = declared_heading(&window.means, options, &mut Vec::new());
-    let independent = match (options.independent_headings, &declared) {
-        (false, _) => None,
-        (true, Ok(d)) => Some(*d),
-        (true, Err(e)) => return Err(e.clone()),
+    let offsets = options.reference_pose.segment_offsets();
+    let fit = match options.leg_headings {
+        LegHeadings::Trusted => fit_movement(&window, movement, None, &offsets),
+        LegHeadings::Independent => match &declared {
+            Ok(d) => fit_movement(&window, movement, Some(*d), &offsets),
+            Err(e) => return Err(e.clone()),
+        },
+        LegHeadings::Auto => auto_linked(&window, movement, &declared, &offsets),
     };
-    match fit_movement(
-        &window,
-        movement,
-        independent,
-        &options.reference_pose.segment_offsets(),
-    ) {
+    match fit {
         Ok(MovementFit {
             heading,
             knees,
             sensor_heading,
             warnings,
+            linked,
+            ..
         }) => {
             window.warnings.extend(warnings);
             let declared_axis_error_deg = declared.ok().map(|d| wrap(d - heading).to_degrees());
@@ -186,6 +200,7 @@ pub(super) fn walking(
                 npose_frames: npose,
                 movement_frames: movement.len(),
                 declared_axis_error_deg,
+                legs_linked: linked,
                 heading: HeadingModel {
                     sensor_heading_rad: sensor_heading,
                     anchor,
@@ -218,6 +233,46 @@ struct MovementFit {
     knees: [KneeFit; 2],
     sensor_heading: [f64; 7],
     warnings: Vec<String>,
+    /// Whether the legs were linked to the pelvis through the hips.
+    linked: bool,
+    /// The knee or ankle whose two sensors disagree most: the side, the
+    /// joint and the offset, degrees.
+    worst: Option<(Side, &'static str, f64)>,
+}
+
+/// [`LegHeadings::Auto`]: the legs' headings trusted, unless a knee's or
+/// ankle's two sensors disagree by more than [`AUTO_LINK_DEG`], which
+/// magnetometers that are used at all do not: then they are linked
+/// through the hips, as with [`LegHeadings::Independent`].
+fn auto_linked(
+    window: &StillWindow,
+    movement: &[SensorFrame],
+    declared: &Result<f64, CalibrationError>,
+    offsets: &[Quat; 7],
+) -> Result<MovementFit, CalibrationError> {
+    let mut trusted = fit_movement(window, movement, None, offsets)?;
+    let Some((side, joint, off)) = trusted.worst.filter(|w| w.2.abs() > AUTO_LINK_DEG) else {
+        return Ok(trusted);
+    };
+    let why = format!(
+        "the {} {joint}'s two sensors' headings are {off:+.1}° apart, more than {AUTO_LINK_DEG}° (6-D fusion or a badly disturbed field)",
+        side.name()
+    );
+    match declared {
+        Ok(d) => {
+            let mut linked = fit_movement(window, movement, Some(*d), offsets)?;
+            linked.warnings.insert(0, format!(
+                "{why}: the legs are linked to the pelvis through the hips, assuming hip adduction does not follow flexion in the walk, with the pelvis's heading from the declared axis (leg_headings TRUSTED trusts the magnetometers instead)"
+            ));
+            Ok(linked)
+        }
+        Err(e) => {
+            trusted.warnings.push(format!(
+                "{why}, but the legs cannot be linked through the hips ({e}): the legs' headings against the pelvis sensor's are trusted"
+            ));
+            Ok(trusted)
+        }
+    }
 }
 
 /// Each knee's heading offset (thigh to shank sensor) and hinge axes come
@@ -245,6 +300,7 @@ fn fit_movement(
     let mut sensor_heading = [0.0; 7];
     let mut warnings = Vec::new();
     let mut legs = Vec::new();
+    let mut worst = None;
     let knees = [Side::Left, Side::Right].map(|side| {
         let [thigh, shank, foot] = leg(side);
         let observed = heading_offset(movement, thigh, shank);
@@ -263,12 +319,18 @@ fn fit_movement(
             .unwrap_or(0.0);
         sensor_heading[shank.index()] = knee;
         sensor_heading[foot.index()] = knee + ankle;
+        for (joint, off) in [("knee", knee), ("ankle", ankle)] {
+            let off = wrap_pi(off).to_degrees();
+            if worst.is_none_or(|w: (Side, &str, f64)| off.abs() > w.2.abs()) {
+                worst = Some((side, joint, off));
+            }
+        }
         if declared.is_none() {
             for (joint, off) in [("knee", knee), ("ankle", ankle)] {
                 let off = wrap_pi(off).to_degrees();
                 if off.abs() > WARN_DISAGREEMENT_DEG {
                     warnings.push(format!(
-                        "the {} {joint}'s two {SENSORS_DISAGREE} by {off:+.1}° (misled magnetometers or 6-D fusion): the legs' headings against the pelvis sensor's are trusted and may be as far off; independent_headings links them through the hips instead, with the limits docs/CONVENTIONS.md gives",
+                        "the {} {joint}'s two {SENSORS_DISAGREE} by {off:+.1}° (misled magnetometers or 6-D fusion): the legs' headings against the pelvis sensor's are trusted and may be as far off; beyond 30° or with leg_headings INDEPENDENT they are linked through the hips instead, with the limits docs/CONVENTIONS.md gives",
                         side.name()
                     ));
                 }
@@ -323,6 +385,8 @@ fn fit_movement(
         knees,
         sensor_heading,
         warnings,
+        linked: declared.is_some(),
+        worst,
     })
 }
 
@@ -479,7 +543,7 @@ mod tests {
             // through the hips, and with the declared pelvis axis right
             // every segment's frame is its mount.
             let declared = CalibrationOptions {
-                independent_headings: true,
+                leg_headings: LegHeadings::Independent,
                 pelvis_forward_axis: true_forward_axis(&mounts),
                 ..options()
             };
