@@ -303,11 +303,9 @@ async fn a_six_d_calibration_links_the_legs_and_says_so(b: Backend) {
     let (offline, _) = solve_recording(&as_on_the_wire(rec), window, &options).unwrap();
     assert!(offline.walking.as_ref().unwrap().legs_linked);
     let cal = calibrate_walking(&app, "p-6d", rec, window).await;
-    assert!(
-        cal.walking.as_ref().unwrap().legs_linked,
-        "{:?}",
-        cal.warnings
-    );
+    let fit = cal.walking.as_ref().unwrap();
+    assert!(fit.legs_linked, "{:?}", cal.warnings);
+    assert_eq!(fit.declared_axis_error_deg, None);
     assert!(
         cal.warnings
             .iter()
@@ -517,6 +515,9 @@ fn heading_offsets_at_calibration_are_corrected() {
             let (cal, walked) = solve_recording(&sim.recording, window, &walking).unwrap();
             let fit = cal.walking.as_ref().expect("a walking calibration");
             assert_eq!(fit.legs_linked, linked, "{name}: {:?}", cal.warnings);
+            // Linked legs take the pelvis's heading from the declared axis:
+            // there is then nothing to check the axis against.
+            assert_eq!(fit.declared_axis_error_deg.is_none(), linked, "{name}");
             // Trusting the legs' headings, the calibration says the
             // sensors disagree (every seed here has a joint more than 5°
             // off); linking them, it need not.

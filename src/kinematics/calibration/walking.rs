@@ -55,7 +55,8 @@ pub struct WalkingFit {
     pub movement_frames: usize,
     /// The declared pelvis axis's heading minus the knees' heading,
     /// degrees; `None` when the declared axis points too near vertical to
-    /// define one.
+    /// define one, or when the legs are linked through the hips, which
+    /// takes the pelvis's heading from the declared axis (no check then).
     pub declared_axis_error_deg: Option<f64>,
     /// Whether the legs' headings were linked to the pelvis sensor's
     /// through the hips ([`LegHeadings`]) rather than trusted.
@@ -72,12 +73,13 @@ impl WalkingFit {
             "walking: N-pose {} frames, movement {} frames; declared pelvis axis {}; legs' headings {}",
             self.npose_frames,
             self.movement_frames,
-            match self.declared_axis_error_deg {
-                Some(d) => format!("{d:+.1}° off the knees' heading"),
-                None => "too near vertical to compare".into(),
+            match (self.declared_axis_error_deg, self.legs_linked) {
+                (Some(d), _) => format!("{d:+.1}° off the knees' heading"),
+                (None, true) => "not checked (the legs are linked to it)".into(),
+                (None, false) => "too near vertical to compare".into(),
             },
             if self.legs_linked {
-                "linked through the hips (to the declared axis, so the axis is not checked)"
+                "linked through the hips"
             } else {
                 "trusted"
             }
@@ -164,7 +166,11 @@ pub(super) fn walking(
             ..
         }) => {
             window.warnings.extend(warnings);
-            let declared_axis_error_deg = declared.ok().map(|d| wrap(d - heading).to_degrees());
+            // Linked legs take the pelvis's heading from the declared axis.
+            let declared_axis_error_deg = declared
+                .ok()
+                .filter(|_| !linked)
+                .map(|d| wrap(d - heading).to_degrees());
             if let Some(off) = declared_axis_error_deg.filter(|d| d.abs() > WARN_DECLARED_OFF_DEG) {
                 window.warnings.push(format!(
                     "the declared pelvis forward axis {} is {off:.1}° off the heading from the knees; the knees' heading is used",
@@ -280,16 +286,12 @@ fn auto_linked(
 /// ([`gravity_offset`]), and `ψ0` from the four knee axes summed, where
 /// the mirror-image biases of the two knees' secondary motions cancel.
 ///
-/// The legs' frames against the pelvis sensor's are trusted (9-D
-/// magnetometers), unless `declared` is given (the declared pelvis
-/// heading, for sensors whose headings disagree: 6-D fusion, disturbed
-/// fields): then each leg is linked to the pelvis through its hip
-/// ([`hip_offset`]: adduction must not follow flexion). That assumption
-/// holds in the simulator but not in real gait (on the public Xsens trial,
-/// recorded with magnetometers, it turns the legs' sensors 23.7° apart),
-/// so it is not the default. Movement about one axis only (sit-to-stands)
-/// shows none of the offsets: the sensors' headings are then trusted.
-/// Everything is tracked for drift from here on
+/// The legs' frames against the pelvis sensor's are trusted, unless
+/// `declared` (the declared pelvis heading) is given: then each leg is
+/// linked to the pelvis through its hip ([`hip_offset`]: adduction must
+/// not follow flexion; [`LegHeadings`] says when). Movement about one axis
+/// only (sit-to-stands) shows none of the offsets: the sensors' headings
+/// are then trusted. Drift is tracked from here on
 /// ([`crate::kinematics::heading`]).
 fn fit_movement(
     window: &StillWindow,
