@@ -44,7 +44,7 @@ const SENSORS_DISAGREE: &str = "sensors' headings disagree";
 /// [`LegHeadings::Auto`] links the legs through the hips when a knee's or
 /// ankle's two sensors disagree by more than this (degrees): magnetometers
 /// misled by ±10° each give up to 20°, 6-D fusion anything.
-pub const AUTO_LINK_DEG: f64 = 30.0;
+const AUTO_LINK_DEG: f64 = 30.0;
 
 /// What a walking calibration found.
 #[derive(Clone, Debug, PartialEq)]
