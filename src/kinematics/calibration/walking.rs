@@ -516,6 +516,65 @@ mod tests {
         }
     }
 
+    /// `Auto` trusts a knee whose sensors disagree by 20° (and warns),
+    /// links the legs through the hips at 40°, and keeps trusting them,
+    /// saying why, where the declared axis cannot give the pelvis a heading.
+    #[test]
+    fn auto_leg_headings_link_the_legs_only_past_30_degrees() {
+        let (frames, mounts) = ideal_hinges(0.9, 12);
+        let shank_off = |deg: f64| {
+            let mut frames = frames.clone();
+            for f in &mut frames {
+                for s in [Segment::LeftShank, Segment::LeftFoot] {
+                    let q = &mut f.orientations[s.index()];
+                    *q = q.map(|q| elementary(Axis::Z, deg.to_radians()) * q);
+                }
+            }
+            frames
+        };
+        let auto = CalibrationOptions {
+            pelvis_forward_axis: true_forward_axis(&mounts),
+            ..options()
+        };
+        let cal = Calibration::compute(&shank_off(20.0), &auto).unwrap();
+        let fit = cal.walking.as_ref().unwrap();
+        assert!(
+            !fit.legs_linked && cal.warns_sensors_disagree(),
+            "{:?}",
+            cal.warnings
+        );
+        assert!(fit.declared_axis_error_deg.is_some());
+
+        let cal = Calibration::compute(&shank_off(40.0), &auto).unwrap();
+        let fit = cal.walking.as_ref().unwrap();
+        assert!(fit.legs_linked, "{:?}", cal.warnings);
+        assert!(
+            cal.warnings[0].contains("-40.0° apart"),
+            "{:?}",
+            cal.warnings
+        );
+        assert_eq!(fit.declared_axis_error_deg, None);
+        // Linked, with the declared axis right, every segment's frame is
+        // its mount again.
+        for s in SEGMENTS {
+            let got = cal.sensor_to_segment[s.index()];
+            assert!(got.angle_to(&mounts[s.index()]) < 1e-6, "{s}");
+        }
+
+        let up = mounts[Segment::Pelvis.index()] * Vector3::y();
+        let vertical = CalibrationOptions {
+            pelvis_forward_axis: crate::kinematics::ForwardAxis::from_vector(up).unwrap(),
+            ..options()
+        };
+        let cal = Calibration::compute(&shank_off(40.0), &vertical).unwrap();
+        assert!(!cal.walking.as_ref().unwrap().legs_linked);
+        assert!(
+            cal.warnings.iter().any(|w| w.contains("cannot be linked")),
+            "{:?}",
+            cal.warnings
+        );
+    }
+
     #[test]
     fn a_legs_heading_offset_to_the_pelvis_is_found_exactly() {
         use crate::kinematics::calibration::hinge::hip_offset;
