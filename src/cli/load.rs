@@ -112,20 +112,29 @@ async fn run(args: LoadArgs) -> Result<()> {
         t.elapsed().as_secs_f64()
     );
     let usage_before = args.server_pid.and_then(process_usage);
+    let client_before = process_usage(std::process::id());
     let result = prepared.run().await;
     let usage_after = args.server_pid.and_then(process_usage);
+    let client_cpu = process_usage(std::process::id())
+        .zip(client_before)
+        .map(|(after, before)| after.0 - before.0);
     if let Some(path) = &args.timeline {
         std::fs::write(path, timeline_csv(&result.samples))
             .with_context(|| format!("writing {}", path.display()))?;
     }
-    print_result(&args, &result, usage_before.zip(usage_after));
+    print_result(&args, &result, usage_before.zip(usage_after), client_cpu);
     if result.errors > 0 {
         bail!("{} stream errors", result.errors);
     }
     Ok(())
 }
 
-fn print_result(args: &LoadArgs, r: &LoadResult, usage: Option<((f64, u64), (f64, u64))>) {
+fn print_result(
+    args: &LoadArgs,
+    r: &LoadResult,
+    usage: Option<((f64, u64), (f64, u64))>,
+    client_cpu: Option<f64>,
+) {
     let mut lat: Vec<u32> = r.samples.iter().map(|s| s.latency_us).collect();
     lat.sort_unstable();
     let pct = |p: f64| percentile_ms(&lat, p);
@@ -202,6 +211,14 @@ fn print_result(args: &LoadArgs, r: &LoadResult, usage: Option<((f64, u64), (f64
             hwm as f64 / 1024.0
         ),
         None => println!("  server               (pass --server-pid to report its CPU and memory)"),
+    }
+    // A client near a full core of its own delays its reading of the
+    // answers, and that delay is in the latency above.
+    if let Some(c) = client_cpu {
+        println!(
+            "  client               CPU {c:.2} s over {elapsed:.1} s ({:.0} % of one core)",
+            100.0 * c / elapsed
+        );
     }
 }
 

@@ -281,6 +281,14 @@ async fn the_load_generator_runs_bounded_and_reports() {
     assert!(out.contains("errors               0"), "{out}");
     assert!(out.contains("p99"), "{out}");
     assert!(out.contains("(3 sessions;"), "{out}");
+    // The load generator's own CPU, which it spent sending and reading.
+    let client_cpu: f64 = out
+        .lines()
+        .find(|l| l.starts_with("  client ") && l.contains("% of one core"))
+        .and_then(|l| l.split_whitespace().nth(2)?.parse().ok())
+        .unwrap_or_else(|| panic!("no client CPU line: {out}"));
+    // (In clock ticks of 10 ms: a run this light may read 0.)
+    assert!((0.0..10.0).contains(&client_cpu), "{out}");
     // The timeline holds every answered message, by second of send time.
     let csv = std::fs::read_to_string(&timeline).unwrap();
     let mut lines = csv.lines();
