@@ -3,6 +3,7 @@
 //! dispatches on the [`CalibrationMethod`] to a file of its own per method.
 
 pub(crate) mod hinge;
+mod legs;
 mod n_pose;
 pub mod walking;
 

@@ -18,33 +18,16 @@ pub use super::hinge::{
     CYCLE_FLEXION_DEG, KneeFit, MIN_CYCLES, MIN_EXCITATION, MIN_HEADING_CURVATURE,
 };
 
-use super::body_frame;
-use super::hinge::{gravity_offset, heading_offset, hip_offset, knee_fit, leg};
-use super::n_pose::{StillWindow, calibration, declared_heading, n_pose, still_means};
+use super::legs::{MovementFit, SENSORS_DISAGREE, auto_link, fit_legs, link_legs};
+use super::n_pose::{calibration, declared_heading, n_pose, still_means};
 use super::{Calibration, CalibrationError, CalibrationMethod, CalibrationOptions, LegHeadings};
-use crate::kinematics::Quat;
 use crate::kinematics::angles::SensorFrame;
 use crate::kinematics::heading::{HeadingModel, HeadingSettings, anchors, wrap_pi};
 use crate::kinematics::rotation::{Axis, elementary, wrap};
-use crate::kinematics::skeleton::{Joint, SEGMENTS, Segment, Side};
-use nalgebra::Vector3;
+use crate::kinematics::skeleton::{Joint, SEGMENTS};
 
 /// A declared pelvis axis further off than this is worth a warning.
 const WARN_DECLARED_OFF_DEG: f64 = 10.0;
-
-/// A knee's or ankle's two sensors whose headings disagree by more than
-/// this (degrees) show misled magnetometers: sensors that agree give
-/// offsets within 0.7° in the simulator and 2.8° on the Xsens trial.
-const WARN_DISAGREEMENT_DEG: f64 = 5.0;
-
-/// The words by which that warning is recognised
-/// ([`Calibration::warns_sensors_disagree`]).
-const SENSORS_DISAGREE: &str = "sensors' headings disagree";
-
-/// [`LegHeadings::Auto`] links the legs through the hips when a knee's or
-/// ankle's two sensors disagree by more than this (degrees): magnetometers
-/// misled by ±10° each give up to 20°, 6-D fusion anything.
-const AUTO_LINK_DEG: f64 = 30.0;
 
 /// What a walking calibration found.
 #[derive(Clone, Debug, PartialEq)]
@@ -148,14 +131,24 @@ pub(super) fn walking(
     let mut window = still_means(still, options)?;
     let declared = declared_heading(&window.means, options, &mut Vec::new());
     let offsets = options.reference_pose.segment_offsets();
-    let fit = match options.leg_headings {
-        LegHeadings::Trusted => fit_movement(&window, movement, None, &offsets),
-        LegHeadings::Independent => match &declared {
-            Ok(d) => fit_movement(&window, movement, Some(*d), &offsets),
-            Err(e) => return Err(e.clone()),
-        },
-        LegHeadings::Auto => auto_linked(&window, movement, &declared, &offsets),
-    };
+    if let (LegHeadings::Independent, Err(e)) = (options.leg_headings, &declared) {
+        return Err(e.clone());
+    }
+    let fit = fit_legs(&window, movement).map(|legs| {
+        let (link_to, why) = match options.leg_headings {
+            LegHeadings::Trusted => (None, None),
+            LegHeadings::Independent => (declared.as_ref().ok().copied(), None),
+            LegHeadings::Auto => auto_link(&legs, &declared),
+        };
+        let mut fit = link_legs(legs, &window, movement, link_to, &offsets);
+        // Why the legs were linked comes first; why they could not be, last.
+        match (why, link_to) {
+            (Some(why), Some(_)) => fit.warnings.insert(0, why),
+            (Some(why), None) => fit.warnings.push(why),
+            (None, _) => {}
+        }
+        fit
+    });
     match fit {
         Ok(MovementFit {
             heading,
@@ -232,179 +225,16 @@ pub(super) fn walking(
     }
 }
 
-/// What the movement gives: `ψ0`, the knees' fits, and every sensor's
-/// heading relative to the pelvis sensor's at calibration (`C`, radians).
-struct MovementFit {
-    heading: f64,
-    knees: [KneeFit; 2],
-    sensor_heading: [f64; 7],
-    warnings: Vec<String>,
-    /// Whether the legs were linked to the pelvis through the hips.
-    linked: bool,
-    /// The knee or ankle whose two sensors disagree most: the side, the
-    /// joint and the offset, degrees.
-    worst: Option<(Side, &'static str, f64)>,
-}
-
-/// [`LegHeadings::Auto`]: the legs' headings trusted, unless a knee's or
-/// ankle's two sensors disagree by more than [`AUTO_LINK_DEG`], which
-/// magnetometers that are used at all do not: then they are linked
-/// through the hips, as with [`LegHeadings::Independent`].
-fn auto_linked(
-    window: &StillWindow,
-    movement: &[SensorFrame],
-    declared: &Result<f64, CalibrationError>,
-    offsets: &[Quat; 7],
-) -> Result<MovementFit, CalibrationError> {
-    let mut trusted = fit_movement(window, movement, None, offsets)?;
-    let Some((side, joint, off)) = trusted.worst.filter(|w| w.2.abs() > AUTO_LINK_DEG) else {
-        return Ok(trusted);
-    };
-    let why = format!(
-        "the {} {joint}'s two sensors' headings are {off:+.1}° apart, more than {AUTO_LINK_DEG}° (6-D fusion or a badly disturbed field)",
-        side.name()
-    );
-    match declared {
-        Ok(d) => {
-            let mut linked = fit_movement(window, movement, Some(*d), offsets)?;
-            linked.warnings.insert(0, format!(
-                "{why}: the legs are linked to the pelvis through the hips, assuming hip adduction does not follow flexion in the walk, with the pelvis's heading from the declared axis (leg_headings TRUSTED trusts the magnetometers instead)"
-            ));
-            Ok(linked)
-        }
-        Err(e) => {
-            trusted.warnings.push(format!(
-                "{why}, but the legs cannot be linked through the hips ({e}): the legs' headings against the pelvis sensor's are trusted"
-            ));
-            Ok(trusted)
-        }
-    }
-}
-
-/// Each knee's heading offset (thigh to shank sensor) and hinge axes come
-/// from the movement, the ankle's offset from its gravity-only axes
-/// ([`gravity_offset`]), and `ψ0` from the four knee axes summed, where
-/// the mirror-image biases of the two knees' secondary motions cancel.
-///
-/// The legs' frames against the pelvis sensor's are trusted, unless
-/// `declared` (the declared pelvis heading) is given: then each leg is
-/// linked to the pelvis through its hip ([`hip_offset`]: adduction must
-/// not follow flexion; [`LegHeadings`] says when). Movement about one axis
-/// only (sit-to-stands) shows none of the offsets: the sensors' headings
-/// are then trusted. Drift is tracked from here on
-/// ([`crate::kinematics::heading`]).
-fn fit_movement(
-    window: &StillWindow,
-    movement: &[SensorFrame],
-    declared: Option<f64>,
-    offsets: &[Quat; 7],
-) -> Result<MovementFit, CalibrationError> {
-    let mut sensor_heading = [0.0; 7];
-    let mut warnings = Vec::new();
-    let mut legs = Vec::new();
-    let mut worst = None;
-    let knees = [Side::Left, Side::Right].map(|side| {
-        let [thigh, shank, foot] = leg(side);
-        let observed = heading_offset(movement, thigh, shank);
-        if observed.is_none() {
-            warnings.push(format!(
-                "the movement does not show the {} leg's heading offsets (walk, rather than only sit and stand, to correct them): its sensors' headings are trusted at calibration",
-                side.name()
-            ));
-        }
-        let knee = observed.unwrap_or(0.0);
-        let (fit, axes) = knee_fit(window, movement, side, knee);
-        // The ankle's offset from its gravity-only axes, where the movement
-        // shows the knee's (planar movement shows neither).
-        let ankle = observed
-            .and_then(|_| gravity_offset(window, movement, shank, foot))
-            .unwrap_or(0.0);
-        sensor_heading[shank.index()] = knee;
-        sensor_heading[foot.index()] = knee + ankle;
-        for (joint, off) in [("knee", knee), ("ankle", ankle)] {
-            let off = wrap_pi(off).to_degrees();
-            if worst.is_none_or(|w: (Side, &str, f64)| off.abs() > w.2.abs()) {
-                worst = Some((side, joint, off));
-            }
-        }
-        if declared.is_none() {
-            for (joint, off) in [("knee", knee), ("ankle", ankle)] {
-                let off = wrap_pi(off).to_degrees();
-                if off.abs() > WARN_DISAGREEMENT_DEG {
-                    warnings.push(format!(
-                        "the {} {joint}'s two {SENSORS_DISAGREE} by {off:+.1}° (misled magnetometers or 6-D fusion): the legs' headings against the pelvis sensor's are trusted and may be as far off; beyond 30° or with leg_headings INDEPENDENT they are linked through the hips instead, with the limits docs/CONVENTIONS.md gives",
-                        side.name()
-                    ));
-                }
-            }
-        }
-        if fit.used {
-            legs.push((side, axes[0] + axes[1], observed.is_some()));
-        }
-        fit
-    });
-    // The legs' sum in their own frames: the body's right where the
-    // sensors' headings agree, the guess for the pelvis otherwise.
-    let own: Vector3<f64> = legs.iter().map(|l| l.1).sum();
-    if legs.is_empty() || own.norm() < 1e-9 {
-        let best = knees
-            .iter()
-            .max_by(|a, b| a.cycles.cmp(&b.cycles))
-            .copied()
-            .unwrap_or(knees[0]);
-        return Err(CalibrationError::NotEnoughMovement {
-            cycles: best.cycles,
-            excitation: best.excitation,
-        });
-    }
-    // The pelvis at the N-pose for that heading, and each segment there.
-    let b0 = body_frame(declared.unwrap_or_else(|| az(&own)));
-    let mut h = Vector3::zeros();
-    for (side, leg_h, shows_offsets) in legs {
-        let [thigh, shank, foot] = leg(side);
-        // Independent headings start from the turn that points the leg's
-        // knees where the declared axis says.
-        let start = declared.map_or(0.0, |d| wrap_pi(d - az(&leg_h)));
-        let frames = [Segment::Pelvis, thigh].map(|s| b0 * offsets[s.index()]);
-        let linked = declared.is_some() && shows_offsets;
-        let hip = linked
-            .then(|| hip_offset(window, movement, thigh, frames, start))
-            .flatten();
-        if linked && hip.is_none() {
-            warnings.push(format!(
-                "the {} hip flexed too little to show the leg's heading relative to the pelvis sensor's: the declared pelvis axis sets it",
-                side.name()
-            ));
-        }
-        let turn = hip.unwrap_or(start);
-        for s in [thigh, shank, foot] {
-            sensor_heading[s.index()] += turn;
-        }
-        h += elementary(Axis::Z, turn) * leg_h;
-    }
-    Ok(MovementFit {
-        heading: az(&h),
-        knees,
-        sensor_heading,
-        warnings,
-        linked: declared.is_some(),
-        worst,
-    })
-}
-
-/// The heading `ψ0` whose segment Z is along `h` (horizontal, in G):
-/// segment Z for `ψ0` is `q_z(ψ0)·(−e_y) = (sin ψ0, −cos ψ0, 0)`.
-fn az(h: &Vector3<f64>) -> f64 {
-    h.x.atan2(-h.y)
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
     use crate::kinematics::calibration::body_frame;
+    use crate::kinematics::calibration::hinge::knee_fit;
     use crate::kinematics::rotation::elementary;
+    use crate::kinematics::skeleton::Side;
     use crate::kinematics::{Axis, Quat, SEGMENTS, Segment};
     use crate::sim::Rng;
+    use nalgebra::Vector3;
 
     /// Seven sensors on random mounts; every joint a pure hinge about
     /// segment Z, knees flexing (`q_z(−flexion)`), the subject turning and

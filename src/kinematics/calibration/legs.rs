@@ -1,0 +1,228 @@
+//! The walking calibration's legs: each knee's and ankle's heading offset
+//! and hinge axes from the movement ([`fit_legs`]), then the legs against
+//! the pelvis sensor, trusted or linked through the hips ([`link_legs`]),
+//! and when [`LegHeadings::Auto`](super::LegHeadings::Auto) links them ([`auto_link`]).
+
+use super::CalibrationError;
+use super::body_frame;
+use super::hinge::{KneeFit, gravity_offset, heading_offset, hip_offset, knee_fit, leg};
+use super::n_pose::StillWindow;
+use crate::kinematics::Quat;
+use crate::kinematics::angles::SensorFrame;
+use crate::kinematics::heading::wrap_pi;
+use crate::kinematics::rotation::{Axis, elementary};
+use crate::kinematics::skeleton::{Segment, Side};
+use nalgebra::Vector3;
+
+/// A knee's or ankle's two sensors whose headings disagree by more than
+/// this (degrees) show misled magnetometers: sensors that agree give
+/// offsets within 0.7° in the simulator and 2.8° on the Xsens trial.
+const WARN_DISAGREEMENT_DEG: f64 = 5.0;
+
+/// The words by which that warning is recognised
+/// ([`super::Calibration::warns_sensors_disagree`]).
+pub(super) const SENSORS_DISAGREE: &str = "sensors' headings disagree";
+
+/// [`LegHeadings::Auto`](super::LegHeadings::Auto) links the legs through the hips when a knee's or
+/// ankle's two sensors disagree by more than this (degrees): magnetometers
+/// misled by ±10° each give up to 20°, 6-D fusion anything.
+const AUTO_LINK_DEG: f64 = 30.0;
+
+/// What the movement gives: `ψ0`, the knees' fits, and every sensor's
+/// heading relative to the pelvis sensor's at calibration (`C`, radians).
+pub(super) struct MovementFit {
+    pub heading: f64,
+    pub knees: [KneeFit; 2],
+    pub sensor_heading: [f64; 7],
+    pub warnings: Vec<String>,
+    /// Whether the legs were linked to the pelvis through the hips.
+    pub linked: bool,
+}
+
+/// [`LegHeadings::Auto`](super::LegHeadings::Auto): the legs' headings trusted, unless a knee's or
+/// ankle's two sensors disagree by more than [`AUTO_LINK_DEG`], which
+/// magnetometers that are used at all do not: then they are linked
+/// through the hips, as with [`LegHeadings::Independent`](super::LegHeadings::Independent). The declared
+/// heading to link to, if any, and the warning that says why.
+pub(super) fn auto_link(
+    legs: &LegsFit,
+    declared: &Result<f64, CalibrationError>,
+) -> (Option<f64>, Option<String>) {
+    let worst = legs
+        .offsets_deg
+        .iter()
+        .copied()
+        .max_by(|a, b| a.2.abs().total_cmp(&b.2.abs()));
+    let Some((side, joint, off)) = worst.filter(|w| w.2.abs() > AUTO_LINK_DEG) else {
+        return (None, None);
+    };
+    let why = format!(
+        "the {} {joint}'s two sensors' headings are {off:+.1}° apart, more than {AUTO_LINK_DEG}° (6-D fusion or a badly disturbed field)",
+        side.name()
+    );
+    match declared {
+        Ok(d) => (
+            Some(*d),
+            Some(format!(
+                "{why}: the legs are linked to the pelvis through the hips, assuming hip adduction does not follow flexion in the walk, with the pelvis's heading from the declared axis (leg_headings TRUSTED trusts the magnetometers instead)"
+            )),
+        ),
+        Err(e) => (
+            None,
+            Some(format!(
+                "{why}, but the legs cannot be linked through the hips ({e}): the legs' headings against the pelvis sensor's are trusted"
+            )),
+        ),
+    }
+}
+
+/// What the movement shows of each leg, whether or not the legs are then
+/// linked through the hips.
+pub(super) struct LegsFit {
+    knees: [KneeFit; 2],
+    /// The shanks' and feet's headings against their thighs' (radians).
+    sensor_heading: [f64; 7],
+    /// Each used knee's side, its two axes summed, and whether the
+    /// movement showed the leg's offsets.
+    legs: Vec<(Side, Vector3<f64>, bool)>,
+    /// Each warning, and whether it holds only if the legs are trusted.
+    warnings: Vec<(bool, String)>,
+    /// The used knees' axes summed in their own frames: the body's right
+    /// where the sensors' headings agree, the guess for the pelvis otherwise.
+    own: Vector3<f64>,
+    /// Each knee's and ankle's offset between its two sensors (degrees).
+    offsets_deg: Vec<(Side, &'static str, f64)>,
+}
+
+/// Each knee's heading offset (thigh to shank sensor) and hinge axes come
+/// from the movement, the ankle's offset from its gravity-only axes
+/// ([`gravity_offset`]). Movement about one axis only (sit-to-stands)
+/// shows none of the offsets: the sensors' headings are then trusted.
+pub(super) fn fit_legs(
+    window: &StillWindow,
+    movement: &[SensorFrame],
+) -> Result<LegsFit, CalibrationError> {
+    let mut sensor_heading = [0.0; 7];
+    let mut warnings = Vec::new();
+    let mut legs = Vec::new();
+    let mut offsets_deg = Vec::new();
+    let knees = [Side::Left, Side::Right].map(|side| {
+        let [thigh, shank, foot] = leg(side);
+        let observed = heading_offset(movement, thigh, shank);
+        if observed.is_none() {
+            warnings.push((false, format!(
+                "the movement does not show the {} leg's heading offsets (walk, rather than only sit and stand, to correct them): its sensors' headings are trusted at calibration",
+                side.name()
+            )));
+        }
+        let knee = observed.unwrap_or(0.0);
+        let (fit, axes) = knee_fit(window, movement, side, knee);
+        // The ankle's offset from its gravity-only axes, where the movement
+        // shows the knee's (planar movement shows neither).
+        let ankle = observed
+            .and_then(|_| gravity_offset(window, movement, shank, foot))
+            .unwrap_or(0.0);
+        sensor_heading[shank.index()] = knee;
+        sensor_heading[foot.index()] = knee + ankle;
+        for (joint, off) in [("knee", knee), ("ankle", ankle)] {
+            let off = wrap_pi(off).to_degrees();
+            offsets_deg.push((side, joint, off));
+            if off.abs() > WARN_DISAGREEMENT_DEG {
+                warnings.push((true, format!(
+                    "the {} {joint}'s two {SENSORS_DISAGREE} by {off:+.1}° (misled magnetometers or 6-D fusion): the legs' headings against the pelvis sensor's are trusted and may be as far off; beyond 30° or with leg_headings INDEPENDENT they are linked through the hips instead, with the limits docs/CONVENTIONS.md gives",
+                    side.name()
+                )));
+            }
+        }
+        if fit.used {
+            legs.push((side, axes[0] + axes[1], observed.is_some()));
+        }
+        fit
+    });
+    let own: Vector3<f64> = legs.iter().map(|l| l.1).sum();
+    if legs.is_empty() || own.norm() < 1e-9 {
+        let best = knees
+            .iter()
+            .max_by(|a, b| a.cycles.cmp(&b.cycles))
+            .copied()
+            .unwrap_or(knees[0]);
+        return Err(CalibrationError::NotEnoughMovement {
+            cycles: best.cycles,
+            excitation: best.excitation,
+        });
+    }
+    Ok(LegsFit {
+        knees,
+        sensor_heading,
+        legs,
+        warnings,
+        own,
+        offsets_deg,
+    })
+}
+
+/// `ψ0` from the four knee axes summed, where the mirror-image biases of
+/// the two knees' secondary motions cancel. The legs' frames against the
+/// pelvis sensor's are trusted, unless `declared` (the declared pelvis
+/// heading) is given: then each leg is linked to the pelvis through its
+/// hip ([`hip_offset`]: adduction must not follow flexion; [`LegHeadings`](super::LegHeadings)
+/// says when). Drift is tracked from here on ([`crate::kinematics::heading`]).
+pub(super) fn link_legs(
+    fit: LegsFit,
+    window: &StillWindow,
+    movement: &[SensorFrame],
+    declared: Option<f64>,
+    offsets: &[Quat; 7],
+) -> MovementFit {
+    let LegsFit {
+        knees,
+        mut sensor_heading,
+        legs,
+        warnings,
+        own,
+        ..
+    } = fit;
+    let mut warnings: Vec<String> = warnings
+        .into_iter()
+        .filter(|(trusted_only, _)| declared.is_none() || !trusted_only)
+        .map(|(_, w)| w)
+        .collect();
+    // The pelvis at the N-pose for that heading, and each segment there.
+    let b0 = body_frame(declared.unwrap_or_else(|| az(&own)));
+    let mut h = Vector3::zeros();
+    for (side, leg_h, shows_offsets) in legs {
+        let [thigh, shank, foot] = leg(side);
+        // Independent headings start from the turn that points the leg's
+        // knees where the declared axis says.
+        let start = declared.map_or(0.0, |d| wrap_pi(d - az(&leg_h)));
+        let frames = [Segment::Pelvis, thigh].map(|s| b0 * offsets[s.index()]);
+        let linked = declared.is_some() && shows_offsets;
+        let hip = linked
+            .then(|| hip_offset(window, movement, thigh, frames, start))
+            .flatten();
+        if linked && hip.is_none() {
+            warnings.push(format!(
+                "the {} hip flexed too little to show the leg's heading relative to the pelvis sensor's: the declared pelvis axis sets it",
+                side.name()
+            ));
+        }
+        let turn = hip.unwrap_or(start);
+        for s in [thigh, shank, foot] {
+            sensor_heading[s.index()] += turn;
+        }
+        h += elementary(Axis::Z, turn) * leg_h;
+    }
+    MovementFit {
+        heading: az(&h),
+        knees,
+        sensor_heading,
+        warnings,
+        linked: declared.is_some(),
+    }
+}
+
+/// The heading `ψ0` whose segment Z is along `h` (horizontal, in G):
+/// segment Z for `ψ0` is `q_z(ψ0)·(−e_y) = (sin ψ0, −cos ψ0, 0)`.
+fn az(h: &Vector3<f64>) -> f64 {
+    h.x.atan2(-h.y)
+}
