@@ -26,8 +26,10 @@ pub struct CalibrationArgs {
     #[arg(long)]
     pub fallback_to_static: bool,
     /// Walking: the legs' headings against the pelvis sensor's. auto:
-    /// trusted, unless a knee's or ankle's two sensors disagree by more
-    /// than 30° (6-D fusion): then independent. independent: linked through
+    /// trusted while every knee's and ankle's two sensors agree within 5°;
+    /// independent beyond 30° (6-D fusion), and in between if that turns
+    /// the legs apart by no more than twice the largest disagreement plus
+    /// 3° (misled magnetometers). independent: linked through
     /// the hips, assuming hip adduction does not follow flexion (real gait
     /// breaks that in part: README.md, "Walking calibration"), with the
     /// pelvis's heading from the declared axis. trusted: the magnetometers'.

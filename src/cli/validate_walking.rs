@@ -111,8 +111,8 @@ fn scenarios(noise_per_axis: f64, seeds: u64) -> Vec<Scenario> {
             cases: long(disturbed.clone()),
         },
         Scenario {
-            headings: LegHeadings::Independent,
-            name: "the same, --leg-headings independent",
+            headings: LegHeadings::Trusted,
+            name: "the same, --leg-headings trusted",
             cases: long(disturbed.clone()),
         },
         Scenario {
@@ -121,8 +121,8 @@ fn scenarios(noise_per_axis: f64, seeds: u64) -> Vec<Scenario> {
             cases: long(crooked.clone()),
         },
         Scenario {
-            headings: LegHeadings::Independent,
-            name: "the same, --leg-headings independent",
+            headings: LegHeadings::Trusted,
+            name: "the same, --leg-headings trusted",
             cases: long(crooked),
         },
         Scenario {
@@ -141,8 +141,8 @@ fn scenarios(noise_per_axis: f64, seeds: u64) -> Vec<Scenario> {
             cases: long(measured.clone()),
         },
         Scenario {
-            headings: LegHeadings::Independent,
-            name: "the same, --leg-headings independent",
+            headings: LegHeadings::Trusted,
+            name: "the same, --leg-headings trusted",
             cases: long(measured),
         },
         Scenario {

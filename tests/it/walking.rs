@@ -477,7 +477,19 @@ fn the_real_xsens_trial_keeps_its_sagittal_angles_with_the_walking_calibration()
 fn heading_offsets_at_calibration_are_corrected() {
     use gaitq::kinematics::LegHeadings::{Auto, Independent};
     for (name, mag_offset_deg, headings, crooked, linked, static_at_least, walking_at_most) in [
-        ("offsets ±10°, auto", 10.0, Auto, false, false, 3.5, 2.5),
+        // Misled magnetometers: the knees' and ankles' sensors disagree by
+        // more than 5°, and linking turns the legs apart no further than
+        // such sensors may be, so the default links them.
+        ("offsets ±10°, auto", 10.0, Auto, false, true, 3.5, 1.5),
+        (
+            "offsets ±10°, pelvis 20° off, lopsided, auto",
+            10.0,
+            Auto,
+            true,
+            true,
+            5.0,
+            2.0,
+        ),
         (
             "offsets ±10°, independent",
             10.0,
@@ -486,15 +498,6 @@ fn heading_offsets_at_calibration_are_corrected() {
             true,
             3.5,
             1.5,
-        ),
-        (
-            "offsets ±10°, pelvis 20° off, lopsided, independent",
-            10.0,
-            Independent,
-            true,
-            true,
-            5.0,
-            2.0,
         ),
         ("6-D, ±180°, auto", 180.0, Auto, false, true, 20.0, 1.5),
     ] {

@@ -1,7 +1,7 @@
 //! The walking calibration's legs: each knee's and ankle's heading offset
 //! and hinge axes from the movement ([`fit_legs`]), then the legs against
 //! the pelvis sensor, trusted or linked through the hips ([`link_legs`]),
-//! and when [`LegHeadings::Auto`](super::LegHeadings::Auto) links them ([`auto_link`]).
+//! and when [`LegHeadings::Auto`](super::LegHeadings::Auto) links them ([`auto_legs`]).
 
 use super::CalibrationError;
 use super::body_frame;
@@ -39,45 +39,93 @@ pub(super) struct MovementFit {
     pub linked: bool,
 }
 
-/// [`LegHeadings::Auto`](super::LegHeadings::Auto): the legs' headings trusted, unless a knee's or
-/// ankle's two sensors disagree by more than [`AUTO_LINK_DEG`], which
-/// magnetometers that are used at all do not: then they are linked
-/// through the hips, as with [`LegHeadings::Independent`](super::LegHeadings::Independent). The declared
-/// heading to link to, if any, and the warning that says why.
-pub(super) fn auto_link(
-    legs: &LegsFit,
+/// [`LegHeadings::Auto`](super::LegHeadings::Auto) links the legs when a knee's or ankle's two
+/// sensors disagree by more than [`WARN_DISAGREEMENT_DEG`] and linking
+/// turns the legs apart by no more than this many times that
+/// disagreement, plus [`AUTO_PLAUSIBLE_SLACK_DEG`]. Where each sensor's
+/// heading is off by its own amount, the legs' thighs are as far apart as
+/// two sensors of a knee (more than twice the largest of the four in
+/// 1.3 % of ±20° fields, 0.3 % of ±10°); a patient's own hip motion in
+/// the walk (the assumption's failure) turns them apart although the
+/// sensors agree (23.7° on the Xsens trial, whose sensors agree within
+/// 2.8°).
+const AUTO_PLAUSIBLE_FACTOR: f64 = 2.0;
+
+/// The slack of that bound (degrees): the hips' link itself scatters by
+/// about a degree.
+const AUTO_PLAUSIBLE_SLACK_DEG: f64 = 3.0;
+
+/// [`LegHeadings::Auto`](super::LegHeadings::Auto): the legs' headings trusted while every
+/// knee's and ankle's two sensors agree within [`WARN_DISAGREEMENT_DEG`].
+/// Beyond [`AUTO_LINK_DEG`] (magnetometers that are used at all do not
+/// disagree so far) they are linked through the hips, as with
+/// [`LegHeadings::Independent`](super::LegHeadings::Independent); in between, linked if linking turns the
+/// legs apart by no more than misled magnetometers might
+/// ([`AUTO_PLAUSIBLE_FACTOR`]), trusted otherwise. The first warning says
+/// which and why.
+pub(super) fn auto_legs(
+    legs: LegsFit,
+    window: &StillWindow,
+    movement: &[SensorFrame],
     declared: &Result<f64, CalibrationError>,
-) -> (Option<f64>, Option<String>) {
+    offsets: &[Quat; 7],
+) -> MovementFit {
     let worst = legs
         .offsets_deg
         .iter()
         .copied()
         .max_by(|a, b| a.2.abs().total_cmp(&b.2.abs()));
-    let Some((side, joint, off)) = worst.filter(|w| w.2.abs() > AUTO_LINK_DEG) else {
-        return (None, None);
+    let Some((side, joint, off)) = worst.filter(|w| w.2.abs() > WARN_DISAGREEMENT_DEG) else {
+        return link_legs(legs, window, movement, None, offsets);
     };
     let why = format!(
-        "the {} {joint}'s two sensors' headings are {off:+.1}° apart, more than {AUTO_LINK_DEG}° (6-D fusion or a badly disturbed field)",
+        "the {} {joint}'s two sensors' headings are {off:+.1}° apart",
         side.name()
     );
-    match declared {
-        Ok(d) => (
-            Some(*d),
-            Some(format!(
-                "{why}: the legs are linked to the pelvis through the hips, assuming hip adduction does not follow flexion in the walk, with the pelvis's heading from the declared axis (leg_headings TRUSTED trusts the magnetometers instead)"
-            )),
-        ),
-        Err(e) => (
-            None,
-            Some(format!(
+    let d = match declared {
+        Ok(d) => *d,
+        Err(e) => {
+            let mut fit = link_legs(legs, window, movement, None, offsets);
+            fit.warnings.push(format!(
                 "{why}, but the legs cannot be linked through the hips ({e}): the legs' headings against the pelvis sensor's are trusted"
-            )),
-        ),
+            ));
+            return fit;
+        }
+    };
+    let linked_how = "the legs are linked to the pelvis through the hips, assuming hip adduction does not follow flexion in the walk, with the pelvis's heading from the declared axis (leg_headings TRUSTED trusts the magnetometers instead)";
+    if off.abs() > AUTO_LINK_DEG {
+        let mut fit = link_legs(legs, window, movement, Some(d), offsets);
+        fit.warnings.insert(0, format!(
+            "{why}, more than {AUTO_LINK_DEG}° (6-D fusion or a badly disturbed field): {linked_how}"
+        ));
+        return fit;
     }
+    let both = legs.legs.len() == 2;
+    let bound = AUTO_PLAUSIBLE_FACTOR * off.abs() + AUTO_PLAUSIBLE_SLACK_DEG;
+    let mut fit = link_legs(legs.clone(), window, movement, Some(d), offsets);
+    let [left, right] = [Side::Left, Side::Right].map(|s| fit.sensor_heading[leg(s)[0].index()]);
+    // Rounded as printed, without a "-0.0".
+    let apart = (wrap_pi(left - right).to_degrees() * 10.0).round() / 10.0 + 0.0;
+    if both && apart.abs() <= bound {
+        fit.warnings.insert(0, format!(
+            "{why} (misled magnetometers): {linked_how}; that turns the legs {apart:+.1}° apart, no more than such sensors may be"
+        ));
+        return fit;
+    }
+    let mut fit = link_legs(legs, window, movement, None, offsets);
+    fit.warnings.push(if both {
+        format!(
+            "{why}, but linking the legs through the hips would turn them {apart:+.1}° apart, more than {bound:.1}° ({AUTO_PLAUSIBLE_FACTOR} times that plus {AUTO_PLAUSIBLE_SLACK_DEG}°), more than misled magnetometers would: the hips' own motion in the walk, so the legs' headings are trusted (leg_headings INDEPENDENT links them)"
+        )
+    } else {
+        format!("{why}, but with one knee only the legs' link cannot be checked: the legs' headings are trusted")
+    });
+    fit
 }
 
 /// What the movement shows of each leg, whether or not the legs are then
 /// linked through the hips.
+#[derive(Clone)]
 pub(super) struct LegsFit {
     knees: [KneeFit; 2],
     /// The shanks' and feet's headings against their thighs' (radians).

@@ -49,9 +49,11 @@ impl CalibrationMethod {
 /// From orientations alone that takes an assumption.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, Default)]
 pub enum LegHeadings {
-    /// Trusted, unless a knee's or ankle's two sensors disagree by more
-    /// than 30°, which 9-D magnetometers do not (6-D fusion, a badly
-    /// disturbed field): then linked through the hips, with a warning.
+    /// Trusted while every knee's and ankle's two sensors agree within
+    /// 5°. Beyond 30° (6-D fusion, a badly disturbed field) linked through
+    /// the hips; in between (misled magnetometers) linked if that turns
+    /// the legs apart by no more than twice the largest disagreement plus
+    /// 3°, trusted otherwise. A warning says which and why.
     #[default]
     Auto,
     /// Always trusted (9-D magnetometers).

@@ -18,7 +18,7 @@ pub use super::hinge::{
     CYCLE_FLEXION_DEG, KneeFit, MIN_CYCLES, MIN_EXCITATION, MIN_HEADING_CURVATURE,
 };
 
-use super::legs::{MovementFit, SENSORS_DISAGREE, auto_link, fit_legs, link_legs};
+use super::legs::{MovementFit, SENSORS_DISAGREE, auto_legs, fit_legs, link_legs};
 use super::n_pose::{calibration, declared_heading, n_pose, still_means};
 use super::{Calibration, CalibrationError, CalibrationMethod, CalibrationOptions, LegHeadings};
 use crate::kinematics::angles::SensorFrame;
@@ -134,20 +134,12 @@ pub(super) fn walking(
     if let (LegHeadings::Independent, Err(e)) = (options.leg_headings, &declared) {
         return Err(e.clone());
     }
-    let fit = fit_legs(&window, movement).map(|legs| {
-        let (link_to, why) = match options.leg_headings {
-            LegHeadings::Trusted => (None, None),
-            LegHeadings::Independent => (declared.as_ref().ok().copied(), None),
-            LegHeadings::Auto => auto_link(&legs, &declared),
-        };
-        let mut fit = link_legs(legs, &window, movement, link_to, &offsets);
-        // Why the legs were linked comes first; why they could not be, last.
-        match (why, link_to) {
-            (Some(why), Some(_)) => fit.warnings.insert(0, why),
-            (Some(why), None) => fit.warnings.push(why),
-            (None, _) => {}
+    let fit = fit_legs(&window, movement).map(|legs| match options.leg_headings {
+        LegHeadings::Trusted => link_legs(legs, &window, movement, None, &offsets),
+        LegHeadings::Independent => {
+            link_legs(legs, &window, movement, declared.clone().ok(), &offsets)
         }
-        fit
+        LegHeadings::Auto => auto_legs(legs, &window, movement, &declared, &offsets),
     });
     match fit {
         Ok(MovementFit {
@@ -350,30 +342,66 @@ mod tests {
     /// links the legs through the hips at 40°, and keeps trusting them,
     /// saying why, where the declared axis cannot give the pelvis a heading.
     #[test]
-    fn auto_leg_headings_link_the_legs_only_past_30_degrees() {
+    fn auto_leg_headings_link_the_legs_where_misled_magnetometers_explain_it() {
         let (frames, mounts) = ideal_hinges(0.9, 12);
-        let shank_off = |deg: f64| {
-            let mut frames = frames.clone();
+        // The left leg's sensors from `from` on turned by `deg`.
+        let turned = |frames: &[SensorFrame], from: usize, deg: f64| {
+            let mut frames = frames.to_vec();
             for f in &mut frames {
-                for s in [Segment::LeftShank, Segment::LeftFoot] {
+                for s in [Segment::LeftThigh, Segment::LeftShank, Segment::LeftFoot]
+                    .iter()
+                    .skip(from)
+                {
                     let q = &mut f.orientations[s.index()];
                     *q = q.map(|q| elementary(Axis::Z, deg.to_radians()) * q);
                 }
             }
             frames
         };
+        let shank_off = |deg: f64| turned(&frames, 1, deg);
         let auto = CalibrationOptions {
             pelvis_forward_axis: true_forward_axis(&mounts),
             ..options()
         };
-        let cal = Calibration::compute(&shank_off(20.0), &auto).unwrap();
+        // Sensors that agree within 5° are trusted, without a warning.
+        let cal = Calibration::compute(&shank_off(4.0), &auto).unwrap();
         let fit = cal.walking.as_ref().unwrap();
         assert!(
-            !fit.legs_linked && cal.warns_sensors_disagree(),
+            !fit.legs_linked && !cal.warns_sensors_disagree(),
             "{:?}",
             cal.warnings
         );
         assert!(fit.declared_axis_error_deg.is_some());
+        // 20° apart with the legs where the hips put them: linked.
+        let cal = Calibration::compute(&shank_off(20.0), &auto).unwrap();
+        assert!(
+            cal.walking.as_ref().unwrap().legs_linked,
+            "{:?}",
+            cal.warnings
+        );
+        assert!(
+            cal.warnings[0].contains("-20.0° apart (misled magnetometers)")
+                && cal.warnings[0].contains("+0.0° apart, no more than"),
+            "{:?}",
+            cal.warnings
+        );
+        // A knee 10° apart, but the hips would turn the legs 40° apart:
+        // more than 2 × 10° + 3°, so the legs' headings are trusted.
+        let cal = Calibration::compute(&turned(&shank_off(10.0), 0, 40.0), &auto).unwrap();
+        assert!(
+            !cal.walking.as_ref().unwrap().legs_linked,
+            "{:?}",
+            cal.warnings
+        );
+        assert!(
+            cal.warns_sensors_disagree()
+                && cal
+                    .warnings
+                    .iter()
+                    .any(|w| w.contains("turn them -40.0° apart, more than 23.0°")),
+            "{:?}",
+            cal.warnings
+        );
 
         let cal = Calibration::compute(&shank_off(40.0), &auto).unwrap();
         let fit = cal.walking.as_ref().unwrap();
