@@ -52,6 +52,9 @@ pub struct SimulateArgs {
     /// with 6-D fusion).
     #[arg(long, default_value_t = 0.0)]
     pub mag_offset_deg: f64,
+    /// Every sensor's heading offset exactly ±--mag-offset-deg, only its sign drawn.
+    #[arg(long, requires = "mag_offset_deg")]
+    pub mag_offset_fixed: bool,
     /// Each sensor's heading drift, drawn from ±this, degrees per minute.
     #[arg(long, default_value_t = 0.0)]
     pub mag_drift_deg_per_min: f64,
@@ -98,6 +101,7 @@ pub fn simulate(a: SimulateArgs) -> Result<()> {
         lopsided: a.lopsided,
         measured_hip_adduction: a.measured_hip_adduction,
         mag_offset_deg: a.mag_offset_deg,
+        mag_offset_fixed: a.mag_offset_fixed,
         mag_drift_deg_per_min: a.mag_drift_deg_per_min,
         mag_step: a.mag_step_deg,
         stand_still: a.stand_still,

@@ -67,8 +67,10 @@ fn scenarios(noise_per_axis: f64, seeds: u64) -> Vec<Scenario> {
             })
             .collect()
     };
+    // Every sensor 10° off, as in a field that misleads them all.
     let disturbed = SimOptions {
         mag_offset_deg: 10.0,
+        mag_offset_fixed: true,
         mag_drift_deg_per_min: 0.5,
         ..base.clone()
     };
@@ -107,7 +109,7 @@ fn scenarios(noise_per_axis: f64, seeds: u64) -> Vec<Scenario> {
         },
         Scenario {
             headings: LegHeadings::Auto,
-            name: "offsets ±10° + drift ±0.5°/min, 10 min with turns",
+            name: "offsets ±10° each + drift ±0.5°/min, 10 min with turns",
             cases: long(disturbed.clone()),
         },
         Scenario {
@@ -137,7 +139,7 @@ fn scenarios(noise_per_axis: f64, seeds: u64) -> Vec<Scenario> {
         },
         Scenario {
             headings: LegHeadings::Auto,
-            name: "offsets ±10° + drift, hip adduction as in measured gait",
+            name: "offsets ±10° each + drift, hip adduction as in measured gait",
             cases: long(measured.clone()),
         },
         Scenario {

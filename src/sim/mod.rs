@@ -54,6 +54,9 @@ pub struct SimOptions {
     /// What each sensor's fusion believes north to be: its heading offset
     /// is drawn uniformly from ±this many degrees (180: any heading).
     pub mag_offset_deg: f64,
+    /// Every sensor's heading offset is exactly `±mag_offset_deg`, only its
+    /// sign drawn (a field that misleads every sensor as much).
+    pub mag_offset_fixed: bool,
     /// Each sensor's heading drift, drawn uniformly from ±this, degrees
     /// per minute.
     pub mag_drift_deg_per_min: f64,
@@ -83,6 +86,7 @@ impl Default for SimOptions {
             lopsided: false,
             measured_hip_adduction: false,
             mag_offset_deg: 0.0,
+            mag_offset_fixed: false,
             mag_drift_deg_per_min: 0.0,
             mag_step: None,
             stand_still: None,
@@ -137,7 +141,11 @@ pub fn simulate(opt: &SimOptions) -> Simulation {
     // Heading errors from a stream of their own, so that the mounts and
     // the noise do not change with them.
     let mut mag = Rng::new(opt.seed ^ 0x6d61_6721);
-    let offsets = SEGMENTS.map(|_| mag.uniform(-1.0, 1.0) * opt.mag_offset_deg.to_radians());
+    let offsets = SEGMENTS.map(|_| {
+        let u = mag.uniform(-1.0, 1.0);
+        let u = if opt.mag_offset_fixed { u.signum() } else { u };
+        u * opt.mag_offset_deg.to_radians()
+    });
     let drifts =
         SEGMENTS.map(|_| mag.uniform(-1.0, 1.0) * opt.mag_drift_deg_per_min.to_radians() / 60.0);
     let n = (opt.duration_s * opt.rate_hz).round().max(1.0) as usize;

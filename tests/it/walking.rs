@@ -467,12 +467,12 @@ fn the_real_xsens_trial_keeps_its_sagittal_angles_with_the_walking_calibration()
 }
 
 /// Heading offsets at calibration (magnetometers disagreeing from the
-/// start) and 6-D fusion (headings anywhere). By default (`Auto`) the legs'
-/// headings are trusted while the knees' and ankles' sensors disagree by
-/// less than 30°, and the offsets between the legs stay (up to 2.3°);
-/// beyond, as in 6-D fusion, the legs are linked through the hips, which
-/// `Independent` always does: within the issue's targets, also with the
-/// pelvis sensor 20° off and lopsided gait.
+/// start) and 6-D fusion (headings anywhere). By default (`Auto`) sensors
+/// that disagree by more than 5° link the legs through the hips, as
+/// `Independent` always does, where the link turns the legs apart no
+/// further than such sensors may be: within the issue's targets, also with
+/// the pelvis sensor 20° off and lopsided gait, and the static method
+/// as bad as the issue says.
 #[test]
 fn heading_offsets_at_calibration_are_corrected() {
     use gaitq::kinematics::LegHeadings::{Auto, Independent};
@@ -480,7 +480,7 @@ fn heading_offsets_at_calibration_are_corrected() {
         // Misled magnetometers: the knees' and ankles' sensors disagree by
         // more than 5°, and linking turns the legs apart no further than
         // such sensors may be, so the default links them.
-        ("offsets ±10°, auto", 10.0, Auto, false, true, 3.5, 1.5),
+        ("offsets ±10°, auto", 10.0, Auto, false, true, 5.0, 1.5),
         (
             "offsets ±10°, pelvis 20° off, lopsided, auto",
             10.0,
@@ -496,7 +496,7 @@ fn heading_offsets_at_calibration_are_corrected() {
             Independent,
             false,
             true,
-            3.5,
+            5.0,
             1.5,
         ),
         ("6-D, ±180°, auto", 180.0, Auto, false, true, 20.0, 1.5),
@@ -504,6 +504,8 @@ fn heading_offsets_at_calibration_are_corrected() {
         for seed in [1, 2] {
             let sim = simulate(&ten_minutes(SimOptions {
                 mag_offset_deg,
+                // Every sensor exactly 10° off (sign drawn); 6-D anywhere.
+                mag_offset_fixed: mag_offset_deg < 180.0,
                 mag_drift_deg_per_min: 0.5,
                 forward_axis_error_deg: if crooked { 20.0 } else { 0.0 },
                 lopsided: crooked,
