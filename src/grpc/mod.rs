@@ -25,6 +25,7 @@ pub mod client;
 pub mod codec;
 mod context;
 mod convert;
+mod dispatch;
 mod error;
 mod inbound;
 mod joint_angles;

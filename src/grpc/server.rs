@@ -11,6 +11,7 @@
 
 use super::auth::Authenticator;
 use super::context::{Context, ServerConfig};
+use super::dispatch::Dispatch;
 use super::lifecycle::Lifecycle;
 use super::pb::{self, gait_service_server::GaitServiceServer};
 use super::service::GaitServiceImpl;
@@ -18,7 +19,6 @@ use super::{CONNECTION_WINDOW_BYTES, MAX_MESSAGE_BYTES, STREAM_WINDOW_BYTES};
 use crate::storage::Store;
 use std::future::Future;
 use tokio::net::TcpListener;
-use tonic::service::interceptor::InterceptedService;
 use tonic::transport::server::TcpIncoming;
 use tonic::transport::{Certificate, Identity, ServerTlsConfig};
 use tower::util::option_layer;
@@ -102,11 +102,9 @@ pub async fn serve_with(
     let max_connection_age = config.max_connection_age;
     let grpc_web_origins = config.grpc_web_origins.clone();
     let tls = config.tls.clone();
-    let service = InterceptedService::new(
+    let service =
         GaitServiceServer::new(GaitServiceImpl::new(Context::new(store, config, lifecycle)))
-            .max_decoding_message_size(MAX_MESSAGE_BYTES),
-        authenticator,
-    );
+            .max_decoding_message_size(MAX_MESSAGE_BYTES);
     let Listeners {
         main: listener,
         ops,
@@ -181,10 +179,12 @@ pub async fn serve_with(
         .max_concurrent_streams(Some(4096))
         .initial_connection_window_size(Some(CONNECTION_WINDOW_BYTES))
         .initial_stream_window_size(Some(STREAM_WINDOW_BYTES))
-        .add_service(health_service)
-        .add_service(reflection)
-        .add_service(service)
         .serve_with_incoming_shutdown(
+            Dispatch::new(
+                service,
+                authenticator,
+                tonic::service::Routes::new(health_service).add_service(reflection),
+            ),
             TcpIncoming::from(listener).with_nodelay(Some(true)),
             sequence,
         )
