@@ -177,7 +177,7 @@ pub(super) fn fit_legs(
             offsets_deg.push((side, joint, off));
             if off.abs() > WARN_DISAGREEMENT_DEG {
                 warnings.push((true, format!(
-                    "the {} {joint}'s two {SENSORS_DISAGREE} by {off:+.1}° (misled magnetometers or 6-D fusion): the legs' headings against the pelvis sensor's are trusted and may be as far off; beyond 30° or with leg_headings INDEPENDENT they are linked through the hips instead, with the limits docs/CONVENTIONS.md gives",
+                    "the {} {joint}'s two {SENSORS_DISAGREE} by {off:+.1}° (misled magnetometers or 6-D fusion): the legs' headings against the pelvis sensor's are trusted and may be as far off (leg_headings INDEPENDENT links them through the hips instead, with the limits docs/CONVENTIONS.md gives)",
                     side.name()
                 )));
             }
