@@ -1,31 +1,40 @@
 #!/usr/bin/env python3
-"""Checks the import graph of src/: no circle between files, and every
-import between top-level modules runs downward in LAYERS.
+"""Checks the import graph of src/: no circle between files, no circle
+between modules (folders), and every import between the modules of
+LAYERS runs downward; modules of one layer are siblings and import
+neither each other nor anything that imports them.
 
 An edge A -> B means a `use` (or an inline `crate::`/`super::`/`gaitq::`
 path) in file A names an item defined in file B. `pub use` lines of a
 module are its facade: a path through them is followed to the file that
-defines the item, and they make no edge of their own. `mod` lines are not
-imports. Prints the cycles or the upward imports and exits 1 if any.
+defines the item, and they make no edge of their own. At module level,
+among the children of each module (its files, and its folders taken
+whole), an import between two files is one between the children that
+hold them, so a circle of folders that the files hide (through a `pub
+use`, say) shows there. `mod` lines are not imports. Prints the circles
+or the upward imports and exits 1 if any.
 """
 import os
 import re
 import sys
 
 # Lowest first; a module may import only from modules of lower rank (or
-# from itself). A name with a slash is one file of a module: a session's
-# pure rules and record sit below the storage that keeps them, its opening
-# and live life above it. The binary's `cli` sits on top.
+# from itself). A name with a slash is a folder inside a module: the gRPC
+# layer's shared `api` below its `server` and `client`, which are
+# siblings. The session entity sits below the storage that keeps it, its
+# live life (`live`) above. `devtools` (certificates and tokens for
+# development) sits above the service and below the binary's `cli`.
 LAYERS = [
     ["kinematics", "sys"],
     ["model"],
     ["sim", "analysis"],
     ["formats", "report"],
-    ["session/rules"],
-    ["session/record"],
-    ["storage"],
     ["session"],
-    ["grpc"],
+    ["storage"],
+    ["live"],
+    ["grpc", "grpc/api"],
+    ["grpc/server", "grpc/client"],
+    ["devtools"],
     ["cli"],
 ]
 RANK = {m: i for i, layer in enumerate(LAYERS) for m in layer}
@@ -57,6 +66,8 @@ def module_files():
 
 def strip_comments(text):
     text = re.sub(r"//[^\n]*", "", text)
+    # A visibility path (`pub(in crate::a)`) names a module, imports nothing.
+    text = re.sub(r"pub\(in [^)]*\)", "pub", text)
     return re.sub(r'"(\\.|[^"\\])*"', '""', text)
 
 
@@ -200,6 +211,47 @@ sys.setrecursionlimit(10000)
 for v in list(mods_files.values()):
     if v not in index:
         strong(v)
+file_sccs = sccs
+
+
+def node_path(f):
+    """A file's path under src as module names: `a/b.rs` and `a/b/mod.rs`
+    are both (`a`, `b`); `lib.rs` and `main.rs` are the roots."""
+    parts = os.path.relpath(f, ROOT).removesuffix(".rs").split(os.sep)
+    if parts[-1] == "mod" or parts in (["lib"], ["main"]):
+        parts = parts[:-1]
+    return tuple(parts)
+
+
+# The module graph at each level: for an import between two files, the
+# two children of their deepest common module (each a file, or a folder
+# taken whole) that lead to them; a module's own file (`mod.rs`) is the
+# child `.`. A circle among the children of one module is a circle
+# between modules, even where the files themselves form none.
+levels = {}
+for a, targets in edges.items():
+    pa = node_path(a)
+    for b in targets:
+        pb = node_path(b)
+        n = 0
+        while n < min(len(pa), len(pb)) and pa[n] == pb[n]:
+            n += 1
+        ca = pa[n] if n < len(pa) else "."
+        cb = pb[n] if n < len(pb) else "."
+        if ca != cb:
+            levels.setdefault(pa[:n], {}).setdefault(ca, set()).add(cb)
+file_edges = edges
+module_sccs = []
+for parent, graph in sorted(levels.items()):
+    edges = graph
+    index, low, stack, on, sccs, counter = {}, {}, [], set(), [], [0]
+    for v in sorted(set(graph) | {t for ts in graph.values() for t in ts}):
+        if v not in index:
+            strong(v)
+    where = "/".join(parent) or "src"
+    module_sccs += [[f"{where}:{m}" for m in comp] for comp in sccs]
+edges = file_edges
+n_module_edges = sum(len(t) for g in levels.values() for t in g.values())
 
 rel = lambda f: os.path.relpath(f, os.path.join(ROOT, ".."))
 def top(f):
@@ -217,14 +269,22 @@ for a, targets in edges.items():
     for b in targets:
         ta, tb = top(a), top(b)
         if ta != tb and ta in RANK and tb in RANK and RANK[tb] >= RANK[ta]:
-            upward.append((rel(a), rel(b)))
+            kind = "sibling" if RANK[tb] == RANK[ta] else "upward"
+            upward.append((kind, rel(a), rel(b)))
 
 n_edges = sum(len(t) for t in edges.values())
-print(f"imports: {len(mods_files)} files, {n_edges} file-to-file imports")
-for comp in sccs:
-    print("circle: " + " <-> ".join(sorted(rel(f) for f in comp)))
-for a, b in sorted(upward):
-    print(f"upward: {a} -> {b}")
-if sccs or upward:
+print(
+    f"imports: {len(mods_files)} files, {n_edges} file-to-file imports, "
+    f"{n_module_edges} module-to-module imports"
+)
+for comp in file_sccs:
+    print("circle of files: " + " <-> ".join(sorted(rel(f) for f in comp)))
+for comp in module_sccs:
+    print("circle of modules: " + " <-> ".join(sorted(comp)))
+for kind, a, b in sorted(upward):
+    print(f"{kind}: {a} -> {b}")
+if file_sccs or module_sccs or upward:
     sys.exit(1)
-print("imports: no circle between files; every import between modules runs downward")
+print(
+    "imports: no circle between files or modules; every import between layers runs downward"
+)

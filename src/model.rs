@@ -1,8 +1,76 @@
-//! The data the library passes around: recordings, angle series and what an
-//! import found. Pure data, no I/O: the formats read and write it, the
-//! simulator and the analysis make and use it.
+//! The data the library passes around: recordings, angle series, what an
+//! import found, patient ids and who called. Pure data, no I/O: the
+//! formats read and write it, the simulator and the analysis make and use
+//! it, the storage and the service pass it on.
 
 use crate::kinematics::{AngleKind, FrameAngles, Joint, SensorFrame};
+
+/// A patient's id: `[A-Za-z0-9._:-]{1,128}`, an opaque pseudonym the
+/// platform gives, never a name. Checked once, where a request comes in.
+#[derive(Clone, Debug, PartialEq, Eq, Hash)]
+pub struct PatientId(String);
+
+impl PatientId {
+    /// The id `s`, or why it is not one.
+    pub fn parse(s: &str) -> Result<PatientId, String> {
+        if s.is_empty() {
+            return Err("is required".into());
+        }
+        let ok = s.len() <= 128
+            && s.bytes()
+                .all(|b| b.is_ascii_alphanumeric() || b"._:-".contains(&b));
+        if ok {
+            Ok(PatientId(s.to_owned()))
+        } else {
+            Err("must be 1 to 128 characters of A-Z a-z 0-9 . _ : - (an opaque pseudonymous id, never a name)".into())
+        }
+    }
+
+    pub fn as_str(&self) -> &str {
+        &self.0
+    }
+}
+
+impl std::fmt::Display for PatientId {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(&self.0)
+    }
+}
+
+/// How a caller proved who it is, as the audit log records it.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum ActorKind {
+    Token,
+    Certificate,
+    /// A server without authentication (loopback only): everyone is the
+    /// default tenant's.
+    Anonymous,
+    /// Not authenticated (a refused call).
+    None,
+}
+
+impl ActorKind {
+    pub const ALL: [ActorKind; 4] = [
+        ActorKind::Token,
+        ActorKind::Certificate,
+        ActorKind::Anonymous,
+        ActorKind::None,
+    ];
+
+    pub const fn as_str(self) -> &'static str {
+        match self {
+            ActorKind::Token => "token",
+            ActorKind::Certificate => "certificate",
+            ActorKind::Anonymous => "anonymous",
+            ActorKind::None => "none",
+        }
+    }
+
+    /// The kind spelled `s`.
+    pub fn parse(s: &str) -> Option<ActorKind> {
+        ActorKind::ALL.into_iter().find(|k| k.as_str() == s)
+    }
+}
 
 /// A recording: one time stamp (seconds) and one sensor frame per sample.
 #[derive(Clone, Debug, Default, PartialEq)]
@@ -70,4 +138,29 @@ pub struct ImportReport {
     pub format: &'static str,
     pub rate_hz: Option<f64>,
     pub notes: Vec<String>,
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn patient_ids_are_opaque_tokens() {
+        assert_eq!(
+            PatientId::parse("p-0042.a:b_c").unwrap().as_str(),
+            "p-0042.a:b_c"
+        );
+        assert_eq!(PatientId::parse("").unwrap_err(), "is required");
+        assert!(PatientId::parse("Jane Doe").is_err());
+        assert!(PatientId::parse(&"x".repeat(129)).is_err());
+        assert!(PatientId::parse(&"x".repeat(128)).is_ok());
+    }
+
+    #[test]
+    fn actor_kinds_read_back_from_their_names() {
+        for k in ActorKind::ALL {
+            assert_eq!(ActorKind::parse(k.as_str()), Some(k));
+        }
+        assert_eq!(ActorKind::parse("robot"), None);
+    }
 }

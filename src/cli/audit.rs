@@ -59,7 +59,7 @@ pub fn audit(cmd: AuditCommand) -> Result<()> {
         for e in all.iter().rev() {
             let line = serde_json::json!({
                 "event_id": e.event_id, "recorded_at": rfc3339(e.recorded_at_us), "tenant": e.tenant_id,
-                "actor_kind": e.actor_kind, "actor_id": e.actor_id, "client_addr": e.client_addr,
+                "actor_kind": e.actor_kind.as_str(), "actor_id": e.actor_id, "client_addr": e.client_addr,
                 "rpc": e.rpc, "action": e.action.as_str(), "patient_id": e.patient_id,
                 "session_id": e.session_id, "calibration_id": e.calibration_id,
                 "outcome": e.outcome, "reason": e.reason,

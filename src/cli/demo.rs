@@ -52,10 +52,10 @@ pub fn demo(a: DemoArgs) -> Result<()> {
                 let store = super::serve::open_store(&url).await?;
                 let listener = tokio::net::TcpListener::bind("127.0.0.1:0").await?;
                 let addr = listener.local_addr()?;
-                let server = tokio::spawn(gaitq::grpc::serve(
+                let server = tokio::spawn(gaitq::grpc::server::serve(
                     listener,
                     store.clone(),
-                    gaitq::grpc::ServerConfig::default(),
+                    gaitq::grpc::server::ServerConfig::default(),
                     async {
                         let _ = stopped.await;
                     },

@@ -3,8 +3,8 @@
 
 use anyhow::{Context, Result, anyhow};
 use clap::Args;
-use gaitq::grpc::auth::Scope;
-use gaitq::grpc::auth::dev::{DevCa, SigningKey, claims, jwks};
+use gaitq::devtools::credentials::{DevCa, SigningKey, claims, jwks};
+use gaitq::grpc::server::auth::Scope;
 use std::path::PathBuf;
 
 /// The issuer the tokens name and the server must be told.

@@ -4,7 +4,7 @@
 
 use anyhow::{Context, Result, bail};
 use clap::Args;
-use gaitq::grpc::load::{LoadPlan, LoadResult, Sample, prepare};
+use gaitq::grpc::client::load::{LoadPlan, LoadResult, Sample, prepare};
 use std::time::{Duration, Instant};
 
 #[derive(Debug, Args)]

@@ -2,8 +2,8 @@
 
 use super::args::DatabaseArgs;
 use anyhow::{Context, Result, bail};
-use gaitq::grpc::auth::{JwksSource, JwtConfig, JwtVerifier, exposure};
-use gaitq::grpc::{Listeners, LogKey, ServerConfig, TlsConfig, serve_with};
+use gaitq::grpc::server::auth::{JwksSource, JwtConfig, JwtVerifier, exposure};
+use gaitq::grpc::server::{Listeners, LogKey, ServerConfig, TlsConfig, serve_with};
 use gaitq::storage::{DatabaseUrl, Lease, Store};
 use std::path::PathBuf;
 use std::time::Duration;

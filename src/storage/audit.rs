@@ -4,6 +4,7 @@
 //! files); everything else through [`Store::append_audit`].
 
 use super::{Result, StorageError, Store};
+use crate::model::ActorKind;
 use sqlx::Row;
 use sqlx::any::AnyRow;
 
@@ -45,8 +46,7 @@ pub struct AuditEvent {
     pub tenant_id: String,
     pub event_id: String,
     pub recorded_at_us: i64,
-    /// `token`, `certificate`, `anonymous` or `none`.
-    pub actor_kind: String,
+    pub actor_kind: ActorKind,
     /// The token's `sub` or the certificate's SPIFFE id.
     pub actor_id: String,
     pub client_addr: String,
@@ -86,7 +86,7 @@ pub(super) async fn insert(conn: &mut sqlx::AnyConnection, e: &AuditEvent) -> Re
     .bind(&e.tenant_id)
     .bind(&e.event_id)
     .bind(e.recorded_at_us)
-    .bind(&e.actor_kind)
+    .bind(e.actor_kind.as_str())
     .bind(&e.actor_id)
     .bind(&e.client_addr)
     .bind(&e.rpc)
@@ -140,10 +140,15 @@ impl Store {
 fn audit_from_row(r: &AnyRow) -> Result<AuditEvent> {
     let action: String = r.try_get(7)?;
     let event_id: String = r.try_get(1)?;
+    let actor_kind: String = r.try_get(3)?;
     Ok(AuditEvent {
         tenant_id: r.try_get(0)?,
         recorded_at_us: r.try_get(2)?,
-        actor_kind: r.try_get(3)?,
+        actor_kind: ActorKind::parse(&actor_kind).ok_or_else(|| StorageError::Corrupt {
+            what: "audit event",
+            id: event_id.clone(),
+            reason: format!("unknown actor kind `{actor_kind}`"),
+        })?,
         actor_id: r.try_get(4)?,
         client_addr: r.try_get(5)?,
         rpc: r.try_get(6)?,

@@ -1,5 +1,6 @@
 //! What the service needs from the operating system and the machine: the
-//! clock, the async runtime, thread priorities and cache prefetching.
+//! clock, the async runtime, thread priorities, cache prefetching and the
+//! metrics registry.
 
 pub mod clock;
 pub mod metrics;

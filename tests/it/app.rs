@@ -3,9 +3,11 @@
 //! GAITQ_TEST_DATABASE_URL is set), and a typed client.
 
 use gaitq::grpc::client::ReplayOptions;
+use gaitq::grpc::client::requests;
+use gaitq::grpc::pb;
 use gaitq::grpc::pb::gait_service_client::GaitServiceClient;
 use gaitq::grpc::pb::joint_angles_response::Msg;
-use gaitq::grpc::{self, ServeError, ServerConfig, pb, requests};
+use gaitq::grpc::server::{self, ServeError, ServerConfig};
 use gaitq::model::Recording;
 use gaitq::storage::{DatabaseUrl, Store};
 use std::io::Write;
@@ -101,7 +103,7 @@ pub async fn spawn_app_at(
     let listener = tokio::net::TcpListener::bind("127.0.0.1:0").await.unwrap();
     let addr = listener.local_addr().unwrap();
     let (tx, rx) = oneshot::channel::<()>();
-    let server = tokio::spawn(grpc::serve(listener, store.clone(), config, async move {
+    let server = tokio::spawn(server::serve(listener, store.clone(), config, async move {
         let _ = rx.await;
     }));
     // Lazily: a TLS server refuses this plaintext channel, and tests of it

@@ -3,7 +3,9 @@
 
 use crate::app::*;
 use crate::both_backends;
-use gaitq::grpc::{ServerConfig, pb, reason_of};
+use gaitq::grpc::api::Reason;
+use gaitq::grpc::pb;
+use gaitq::grpc::server::ServerConfig;
 use tonic::Code;
 use tonic_types::StatusExt;
 
@@ -12,7 +14,10 @@ fn parts(s: &tonic::Status) -> (Code, String, String) {
     let info = s.get_details_error_info().expect("an ErrorInfo");
     assert_eq!(info.domain, "gaitq.v1");
     let field = info.metadata.get("field").cloned().unwrap_or_default();
-    assert_eq!(reason_of(s).as_deref(), Some(info.reason.as_str()));
+    assert_eq!(
+        Reason::of(s).map(Reason::as_str),
+        Some(info.reason.as_str())
+    );
     (s.code(), info.reason, field)
 }
 
@@ -110,12 +115,12 @@ async fn refusals_carry_their_reason_and_field(b: Backend) {
     let start = pb::CalibrationStart {
         method: pb::CalibrationMethod::Walking as i32,
         leg_headings: 7,
-        ..gaitq::grpc::requests::calibration_start("p-err", "")
+        ..gaitq::grpc::client::requests::calibration_start("p-err", "")
     };
     let frames = imu_frames(&rec, rec.window(0.0, 2.0));
     let s = client
         .calibrate(tokio_stream::iter(
-            gaitq::grpc::requests::calibrate_requests(start, &frames, 5),
+            gaitq::grpc::client::requests::calibrate_requests(start, &frames, 5),
         ))
         .await
         .unwrap_err();

@@ -1,7 +1,8 @@
 //! The metrics page, scraped over loopback after a known session.
 
 use crate::app::*;
-use gaitq::grpc::{Listeners, ServerConfig, pb};
+use gaitq::grpc::pb;
+use gaitq::grpc::server::{Listeners, ServerConfig};
 use tokio::io::{AsyncReadExt, AsyncWriteExt};
 
 async fn scrape(addr: std::net::SocketAddr) -> String {
@@ -39,7 +40,7 @@ async fn metrics_count_the_frames_and_rpcs_of_a_session() {
         ops: None,
         metrics: Some(metrics),
     };
-    let server = tokio::spawn(gaitq::grpc::serve_with(
+    let server = tokio::spawn(gaitq::grpc::server::serve_with(
         listeners,
         store,
         ServerConfig::default(),

@@ -3,10 +3,13 @@
 
 use crate::app::*;
 use crate::both_backends;
-use gaitq::grpc::auth::dev::{CertifiedKey, DevCa, SigningKey, claims, jwks};
-use gaitq::grpc::auth::{AuthConfig, JwksSource, JwtConfig, JwtVerifier};
+use gaitq::devtools::credentials::{CertifiedKey, DevCa, SigningKey, claims, jwks};
+use gaitq::grpc::api::Reason;
+use gaitq::grpc::client::requests;
 use gaitq::grpc::client::{Credentials, GaitClient, connect};
-use gaitq::grpc::{ServerConfig, TlsConfig, pb, reason_of, requests};
+use gaitq::grpc::pb;
+use gaitq::grpc::server::auth::{AuthConfig, JwksSource, JwtConfig, JwtVerifier};
+use gaitq::grpc::server::{ServerConfig, TlsConfig};
 use gaitq::model::Recording;
 use gaitq::session::SessionStatus;
 use tokio_stream::StreamExt;
@@ -178,8 +181,9 @@ async fn mutual_tls_works_and_what_fails_stores_nothing(b: Backend) {
         .await
         .unwrap();
     assert!(
-        rows.iter()
-            .all(|r| r.actor_kind == "certificate" && r.actor_id == GATEWAY_A),
+        rows.iter().all(
+            |r| r.actor_kind == gaitq::model::ActorKind::Certificate && r.actor_id == GATEWAY_A
+        ),
         "{rows:?}"
     );
 
@@ -226,7 +230,7 @@ async fn expect_unauthenticated(token: Option<String>, reason: &str, pki: &Pki) 
     };
     let s = get_session_with(&app, pki, token).await;
     assert_eq!(s.code(), Code::Unauthenticated, "{s:?}");
-    assert_eq!(reason_of(&s).as_deref(), Some(reason), "{s:?}");
+    assert_eq!(Reason::of(&s).map(Reason::as_str), Some(reason), "{s:?}");
     // Refused, and audited as refused.
     let rows = app
         .store
@@ -368,7 +372,7 @@ async fn rs256_tokens_are_accepted_and_the_jwks_file_is_reloaded() {
     .unwrap();
     // Not in the JWKS yet.
     let s = get_session_with(&app, &pki, Some(rs256.clone())).await;
-    assert_eq!(reason_of(&s).as_deref(), Some("UNKNOWN_KEY"));
+    assert_eq!(Reason::of(&s).map(Reason::as_str), Some("UNKNOWN_KEY"));
     // Added to the file: the server picks it up by itself.
     std::fs::write(pki.dir.join("jwks.json"), jwks(&[pki.key.jwk(), rsa_jwk])).unwrap();
     let mut reloaded = false;
@@ -483,7 +487,7 @@ async fn a_read_only_token_cannot_stream_and_stores_nothing(b: Backend) {
     let mut c = client(&app, &pki.credentials(Some(reader), None)).await;
     let e = stream_session(&mut c, "p-ro", "walk").await.unwrap_err();
     assert_eq!(e.code(), Code::PermissionDenied);
-    assert_eq!(reason_of(&e).as_deref(), Some("MISSING_SCOPE"));
+    assert_eq!(Reason::of(&e).map(Reason::as_str), Some("MISSING_SCOPE"));
     let mut reqs = vec![requests::session_start("p-ro", "walk", None)];
     reqs.push(requests::session_frames(requests::recording_frames(
         &rec(),
@@ -610,7 +614,7 @@ async fn the_audit_log_is_append_only(b: Backend) {
         tenant_id: "clinic-a".into(),
         event_id: "e1".into(),
         recorded_at_us: 1,
-        actor_kind: "token".into(),
+        actor_kind: gaitq::model::ActorKind::Token,
         actor_id: "u".into(),
         client_addr: "127.0.0.1:1".into(),
         rpc: "GetSession".into(),
@@ -756,14 +760,19 @@ async fn the_ops_port_answers_health_in_plaintext_with_the_main_ports_status() {
     let mut config = pki.config(true).await;
     config.drain = std::time::Duration::from_secs(5);
     let (stop, stopped) = tokio::sync::oneshot::channel::<()>();
-    let listeners = gaitq::grpc::Listeners {
+    let listeners = gaitq::grpc::server::Listeners {
         main: listener,
         ops: Some(ops),
         metrics: None,
     };
-    let server = tokio::spawn(gaitq::grpc::serve_with(listeners, store, config, async {
-        let _ = stopped.await;
-    }));
+    let server = tokio::spawn(gaitq::grpc::server::serve_with(
+        listeners,
+        store,
+        config,
+        async {
+            let _ = stopped.await;
+        },
+    ));
     let ops_channel = tonic::transport::Channel::from_shared(format!("http://{ops_addr}"))
         .unwrap()
         .connect()
@@ -987,7 +996,10 @@ async fn a_read_fails_when_its_audit_row_cannot_be_written() {
         .unwrap();
     let e = read(&mut c).await.unwrap_err();
     assert_eq!(e.code(), Code::Unavailable);
-    assert_eq!(reason_of(&e).as_deref(), Some("AUDIT_UNAVAILABLE"));
+    assert_eq!(
+        Reason::of(&e).map(Reason::as_str),
+        Some("AUDIT_UNAVAILABLE")
+    );
     assert!(!e.message().contains("p-closed"));
     sqlx::query("ALTER TABLE audit_events_away RENAME TO audit_events")
         .execute(&raw)

@@ -4,8 +4,8 @@
 use crate::app::*;
 use crate::both_backends;
 use gaitq::analysis::{Window, solve_recording};
-use gaitq::grpc::ServerConfig;
 use gaitq::grpc::pb::{self, joint_angles_response::Msg as Out};
+use gaitq::grpc::server::ServerConfig;
 use gaitq::kinematics::{CalibrationOptions, Joint};
 use gaitq::session::SessionStatus;
 use std::time::Duration;

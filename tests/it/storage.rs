@@ -121,7 +121,7 @@ both_backends!(checkpoints_are_saved_together_or_not_at_all);
 /// resumed by the other until its lease runs out, and then the first may
 /// no longer write it.
 async fn a_session_is_held_by_one_server_at_a_time(b: Backend) {
-    use gaitq::session::open::{OpenError, OpenRequest, open};
+    use gaitq::live::open::{OpenError, OpenRequest, open};
     use gaitq::storage::Lease;
     let Some(app) = spawn_app(b).await else {
         return;

@@ -7,7 +7,8 @@ use crate::app::*;
 use crate::both_backends;
 use crate::support::worst_rmse;
 use gaitq::analysis::{Window, solve_recording, walking_window};
-use gaitq::grpc::{pb, requests};
+use gaitq::grpc::client::requests;
+use gaitq::grpc::pb;
 use gaitq::kinematics::CalibrationOptions;
 use gaitq::sim::{Motion, SimOptions, simulate};
 

@@ -2,7 +2,8 @@
 //! with the CORS answer of an allowed origin.
 
 use crate::app::*;
-use gaitq::grpc::{ServerConfig, pb};
+use gaitq::grpc::pb;
+use gaitq::grpc::server::ServerConfig;
 use prost::Message;
 use tokio::io::{AsyncReadExt, AsyncWriteExt};
 

@@ -6,8 +6,10 @@
 //! up (no root, no loop device) the tests say so and pass.
 
 use crate::app::{TestApp, assert_every_frame_once, gateway, spawn_app_at};
+use gaitq::grpc::api::Reason;
 use gaitq::grpc::client::{ReplayOptions, ReplayOutcome, replay};
-use gaitq::grpc::{ServerConfig, pb, reason_of};
+use gaitq::grpc::pb;
+use gaitq::grpc::server::ServerConfig;
 use gaitq::session::SessionStatus;
 use std::io::Write;
 use std::path::{Path, PathBuf};
@@ -144,7 +146,7 @@ async fn a_write_is_refused_as_unavailable(app: &TestApp) {
         if let Err(e) = r {
             assert_eq!(e.code(), tonic::Code::Unavailable, "{e:?}");
             assert_eq!(
-                reason_of(&e).as_deref(),
+                Reason::of(&e).map(Reason::as_str),
                 Some("STORAGE_UNAVAILABLE"),
                 "{e:?}"
             );

@@ -15,8 +15,10 @@ mod support;
 mod disk;
 
 use app::{Backend, spawn_app_with};
+use gaitq::grpc::api::Reason;
 use gaitq::grpc::client::{ReplayOptions, replay};
-use gaitq::grpc::{ServerConfig, pb, reason_of};
+use gaitq::grpc::pb;
+use gaitq::grpc::server::ServerConfig;
 use gaitq::session::SessionStatus;
 use std::process::Command;
 use std::sync::Arc;
@@ -109,7 +111,10 @@ async fn postgres_stopped_and_started_under_live_streams_loses_nothing() {
         .await
         .unwrap_err();
     assert_eq!(e.code(), tonic::Code::Unavailable, "{e:?}");
-    assert_eq!(reason_of(&e).as_deref(), Some("STORAGE_UNAVAILABLE"));
+    assert_eq!(
+        Reason::of(&e).map(Reason::as_str),
+        Some("STORAGE_UNAVAILABLE")
+    );
     tokio::time::sleep(Duration::from_secs(2)).await;
     cluster.ctl("start");
     let mut done = 0;

@@ -1,8 +1,9 @@
 //! The read calls: a stored session's summary, frames and calibration, and
 //! all three together for its report.
 
+use super::decode;
 use super::{CalibrationInfo, Credentials, ReplayError, SessionInfo, connect, status_name};
-use crate::grpc::{convert, pb};
+use crate::grpc::pb;
 use crate::model::AngleSeries;
 use crate::report::CalibrationView;
 use crate::report::session::StoredSession;
@@ -21,7 +22,7 @@ pub async fn fetch_session(
         })
         .await?
         .into_inner();
-    Ok(convert::session_info(&s))
+    Ok(decode::session_info(&s))
 }
 
 /// Every stored angle frame of a session, as an angle series.
@@ -41,7 +42,7 @@ pub async fn fetch_session_angles(
     while let Some(b) = stream.next().await {
         frames.extend(b?.frames);
     }
-    Ok(convert::angle_series(&frames))
+    Ok(decode::angle_series(&frames))
 }
 
 /// A stored calibration.
@@ -57,7 +58,7 @@ pub async fn fetch_calibration(
         })
         .await?
         .into_inner();
-    Ok(super::super::calibration_wire::calibration_info(&c))
+    Ok(decode::calibration_info(&c))
 }
 
 /// A stored session with everything its report shows: the summary, the

@@ -10,8 +10,8 @@
 //! bytes as prost; the codec picks them out by type, a test the compiler
 //! settles for each message type.
 
-use super::pb;
 use super::wire;
+use crate::grpc::pb;
 use prost::Message;
 use prost::bytes::Buf;
 use std::any::Any;

@@ -7,77 +7,13 @@
 //! `google.rpc.RetryInfo`. Clients branch on the reason, never on the text.
 
 use super::auth::{Refusal, Scope};
+use crate::grpc::api::{ERROR_DOMAIN, Reason};
 use crate::kinematics::CalibrationError;
-use crate::session::open::OpenError;
+use crate::live::open::OpenError;
 use crate::storage::StorageError;
 use std::time::Duration;
 use tonic::{Code, Status};
 use tonic_types::{ErrorDetails, StatusExt};
-
-/// The `ErrorInfo.domain` of every gaitq error.
-pub const ERROR_DOMAIN: &str = "gaitq.v1";
-
-/// Machine-readable causes, sent as `ErrorInfo.reason`.
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
-pub enum Reason {
-    /// A request field is malformed (see the `BadRequest` detail).
-    InvalidField,
-    /// The stream's messages are out of order: no `start` first, a second
-    /// `start`, or a message that carries nothing.
-    StreamProtocol,
-    PatientNotFound,
-    CalibrationNotFound,
-    SessionNotFound,
-    /// The patient has no calibration yet.
-    NoCalibration,
-    /// The resumed session is still open (the server may not have seen the
-    /// previous stream end yet: retry shortly).
-    SessionStillOpen,
-    /// The resumed session has completed: it cannot take more frames.
-    SessionCompleted,
-    /// The calibration window does not allow a calibration (a sensor moved,
-    /// a sensor missing, a vertical forward axis).
-    CalibrationRefused,
-    /// A batch or a calibration holds more frames than allowed.
-    TooManyFrames,
-    /// The server is shutting down: retry on another instance or later.
-    ShuttingDown,
-    /// The database failed for a reason that will not pass by itself (a
-    /// bug, corrupt data); the server log has the details.
-    StorageFailure,
-    /// The database is unreachable, busy, read-only or full for now:
-    /// retry later (the `RetryInfo` says when).
-    StorageUnavailable,
-    /// The call carries no valid identity; says why (`TOKEN_EXPIRED`, …).
-    Unauthenticated(Refusal),
-    /// The caller lacks the scope the call needs.
-    MissingScope,
-    /// The call's audit row could not be written, so it was not answered.
-    AuditUnavailable,
-}
-
-impl Reason {
-    pub const fn as_str(self) -> &'static str {
-        match self {
-            Reason::InvalidField => "INVALID_FIELD",
-            Reason::StreamProtocol => "STREAM_PROTOCOL",
-            Reason::PatientNotFound => "PATIENT_NOT_FOUND",
-            Reason::CalibrationNotFound => "CALIBRATION_NOT_FOUND",
-            Reason::SessionNotFound => "SESSION_NOT_FOUND",
-            Reason::NoCalibration => "NO_CALIBRATION",
-            Reason::SessionStillOpen => "SESSION_STILL_OPEN",
-            Reason::SessionCompleted => "SESSION_COMPLETED",
-            Reason::CalibrationRefused => "CALIBRATION_REFUSED",
-            Reason::TooManyFrames => "TOO_MANY_FRAMES",
-            Reason::ShuttingDown => "SHUTTING_DOWN",
-            Reason::StorageFailure => "STORAGE_FAILURE",
-            Reason::StorageUnavailable => "STORAGE_UNAVAILABLE",
-            Reason::Unauthenticated(r) => r.as_str(),
-            Reason::MissingScope => "MISSING_SCOPE",
-            Reason::AuditUnavailable => "AUDIT_UNAVAILABLE",
-        }
-    }
-}
 
 /// How long a client should wait before retrying a retryable error.
 const RETRY_AFTER: Duration = Duration::from_secs(1);
@@ -311,14 +247,6 @@ fn info(reason: Reason, field: &str) -> ErrorDetails {
     ErrorDetails::with_error_info(reason.as_str(), ERROR_DOMAIN, metadata)
 }
 
-/// The reason a status from a gaitq server carries, if any.
-pub fn reason_of(status: &Status) -> Option<String> {
-    status
-        .get_details_error_info()
-        .filter(|i| i.domain == ERROR_DOMAIN)
-        .map(|i| i.reason)
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -328,7 +256,7 @@ mod tests {
         let s: Status = ServiceError::invalid("start.label", "too long").into();
         assert_eq!(s.code(), Code::InvalidArgument);
         assert_eq!(s.message(), "start.label: too long");
-        assert_eq!(reason_of(&s).as_deref(), Some("INVALID_FIELD"));
+        assert_eq!(Reason::of(&s), Some(Reason::InvalidField));
         let v = s.get_details_bad_request().unwrap().field_violations;
         assert_eq!(v.len(), 1);
         assert_eq!(v[0].field, "start.label");
@@ -339,7 +267,7 @@ mod tests {
     fn unavailable_carries_a_retry_hint() {
         let s: Status = ServiceError::shutting_down("bye").into();
         assert_eq!(s.code(), Code::Unavailable);
-        assert_eq!(reason_of(&s).as_deref(), Some("SHUTTING_DOWN"));
+        assert_eq!(Reason::of(&s), Some(Reason::ShuttingDown));
         assert_eq!(
             s.get_details_retry_info().unwrap().retry_delay,
             Some(RETRY_AFTER)
@@ -354,7 +282,7 @@ mod tests {
         };
         let s: Status = ServiceError::from_open(e, "start.").into();
         assert_eq!(s.code(), Code::FailedPrecondition);
-        assert_eq!(reason_of(&s).as_deref(), Some("SESSION_STILL_OPEN"));
+        assert_eq!(Reason::of(&s), Some(Reason::SessionStillOpen));
         assert_eq!(
             s.message(),
             "start.resume_session_id: session `s1` is open; only an interrupted session can be resumed"

@@ -2,13 +2,15 @@
 //! and the audit log, with one way of paging through lists. Each is
 //! authorized first and audited before its answer goes out.
 
-use super::auth::Scope;
-use super::calibration_wire;
-use super::context::{Access, Context};
-use super::convert;
-use super::error::{Reason, ServiceError};
-use super::pb;
-use crate::session::open::{known_patient, validate_patient_id};
+use crate::grpc::api::Reason;
+use crate::grpc::api::convert;
+use crate::grpc::pb;
+use crate::grpc::server::auth::Scope;
+use crate::grpc::server::context::{Access, Context};
+use crate::grpc::server::error::ServiceError;
+use crate::grpc::server::method::Rpc;
+use crate::live::open::known_patient;
+use crate::model::PatientId;
 use crate::storage::{Action, AuditEvent, AuditFilter, Cursor};
 use crate::sys::clock::{parse_rfc3339, rfc3339};
 use tonic::{Request, Response, Status};
@@ -18,15 +20,15 @@ const ANGLE_BATCH_FRAMES: usize = 1000;
 
 pub type SessionAngles = tokio_stream::Iter<std::vec::IntoIter<Result<pb::AngleBatch, Status>>>;
 
-#[tracing::instrument(skip_all, fields(rpc = "RegisterPatient", patient_ref = tracing::field::Empty))]
-pub(super) async fn register_patient(
+#[tracing::instrument(skip_all, fields(patient_ref = tracing::field::Empty))]
+pub(in crate::grpc::server) async fn register_patient(
     ctx: &Context,
     request: Request<pb::RegisterPatientRequest>,
 ) -> Result<Response<pb::Patient>, Status> {
     let access = ctx
         .authorize(
             &request,
-            "RegisterPatient",
+            Rpc::RegisterPatient,
             Action::Create,
             Scope::PatientsWrite,
         )
@@ -36,10 +38,11 @@ pub(super) async fn register_patient(
     event.patient_id = r.patient_id.clone();
     access.record_patient(&r.patient_id);
     let result = async {
-        validate_patient_id(&r.patient_id).map_err(|m| ServiceError::invalid("patient_id", m))?;
+        let id =
+            PatientId::parse(&r.patient_id).map_err(|m| ServiceError::invalid("patient_id", m))?;
         let created = access
             .store
-            .register_patient(&r.patient_id, Some(&event))
+            .register_patient(id.as_str(), Some(&event))
             .await?;
         Ok::<_, ServiceError>(pb::Patient {
             patient_id: r.patient_id.clone(),
@@ -53,13 +56,13 @@ pub(super) async fn register_patient(
         .map(Response::new)
 }
 
-#[tracing::instrument(skip_all, fields(rpc = "GetCalibration", calibration_id = %request.get_ref().calibration_id, patient_ref = tracing::field::Empty))]
-pub(super) async fn get_calibration(
+#[tracing::instrument(skip_all, fields(calibration_id = %request.get_ref().calibration_id, patient_ref = tracing::field::Empty))]
+pub(in crate::grpc::server) async fn get_calibration(
     ctx: &Context,
     request: Request<pb::GetCalibrationRequest>,
 ) -> Result<Response<pb::Calibration>, Status> {
     let access = ctx
-        .authorize(&request, "GetCalibration", Action::Read, Scope::Read)
+        .authorize(&request, Rpc::GetCalibration, Action::Read, Scope::Read)
         .await?;
     let r = request.into_inner();
     let mut event = access.event();
@@ -75,7 +78,7 @@ pub(super) async fn get_calibration(
         })?;
         event.patient_id = c.patient_id.clone();
         access.record_patient(&c.patient_id);
-        Ok::<_, ServiceError>(calibration_wire::calibration(&c))
+        Ok::<_, ServiceError>(convert::calibration(&c))
     }
     .await;
     access
@@ -84,13 +87,13 @@ pub(super) async fn get_calibration(
         .map(Response::new)
 }
 
-#[tracing::instrument(skip_all, fields(rpc = "ListCalibrations", patient_ref = tracing::field::Empty))]
-pub(super) async fn list_calibrations(
+#[tracing::instrument(skip_all, fields(patient_ref = tracing::field::Empty))]
+pub(in crate::grpc::server) async fn list_calibrations(
     ctx: &Context,
     request: Request<pb::ListCalibrationsRequest>,
 ) -> Result<Response<pb::ListCalibrationsResponse>, Status> {
     let access = ctx
-        .authorize(&request, "ListCalibrations", Action::Read, Scope::Read)
+        .authorize(&request, Rpc::ListCalibrations, Action::Read, Scope::Read)
         .await?;
     let r = request.into_inner();
     let mut event = access.event();
@@ -109,7 +112,7 @@ pub(super) async fn list_calibrations(
             .await?;
         let (rows, next_page_token) = page.cut(rows, |c| format!("v{}", c.version));
         Ok::<_, ServiceError>(pb::ListCalibrationsResponse {
-            calibrations: rows.iter().map(calibration_wire::calibration).collect(),
+            calibrations: rows.iter().map(convert::calibration).collect(),
             next_page_token,
         })
     }
@@ -120,13 +123,13 @@ pub(super) async fn list_calibrations(
         .map(Response::new)
 }
 
-#[tracing::instrument(skip_all, fields(rpc = "GetSession", session_id = %request.get_ref().session_id, patient_ref = tracing::field::Empty, calibration_id = tracing::field::Empty))]
-pub(super) async fn get_session(
+#[tracing::instrument(skip_all, fields(session_id = %request.get_ref().session_id, patient_ref = tracing::field::Empty, calibration_id = tracing::field::Empty))]
+pub(in crate::grpc::server) async fn get_session(
     ctx: &Context,
     request: Request<pb::GetSessionRequest>,
 ) -> Result<Response<pb::SessionSummary>, Status> {
     let access = ctx
-        .authorize(&request, "GetSession", Action::Read, Scope::Read)
+        .authorize(&request, Rpc::GetSession, Action::Read, Scope::Read)
         .await?;
     let r = request.into_inner();
     let mut event = access.event();
@@ -139,13 +142,13 @@ pub(super) async fn get_session(
         .map(Response::new)
 }
 
-#[tracing::instrument(skip_all, fields(rpc = "GetSessionAngles", session_id = %request.get_ref().session_id, patient_ref = tracing::field::Empty, calibration_id = tracing::field::Empty))]
-pub(super) async fn get_session_angles(
+#[tracing::instrument(skip_all, fields(session_id = %request.get_ref().session_id, patient_ref = tracing::field::Empty, calibration_id = tracing::field::Empty))]
+pub(in crate::grpc::server) async fn get_session_angles(
     ctx: &Context,
     request: Request<pb::GetSessionAnglesRequest>,
 ) -> Result<Response<SessionAngles>, Status> {
     let access = ctx
-        .authorize(&request, "GetSessionAngles", Action::Read, Scope::Read)
+        .authorize(&request, Rpc::GetSessionAngles, Action::Read, Scope::Read)
         .await?;
     let r = request.into_inner();
     let mut event = access.event();
@@ -176,13 +179,13 @@ pub(super) async fn get_session_angles(
         .map(Response::new)
 }
 
-#[tracing::instrument(skip_all, fields(rpc = "ListSessions", patient_ref = tracing::field::Empty))]
-pub(super) async fn list_sessions(
+#[tracing::instrument(skip_all, fields(patient_ref = tracing::field::Empty))]
+pub(in crate::grpc::server) async fn list_sessions(
     ctx: &Context,
     request: Request<pb::ListSessionsRequest>,
 ) -> Result<Response<pb::ListSessionsResponse>, Status> {
     let access = ctx
-        .authorize(&request, "ListSessions", Action::Read, Scope::Read)
+        .authorize(&request, Rpc::ListSessions, Action::Read, Scope::Read)
         .await?;
     let r = request.into_inner();
     let mut event = access.event();
@@ -214,13 +217,18 @@ pub(super) async fn list_sessions(
         .map(Response::new)
 }
 
-#[tracing::instrument(skip_all, fields(rpc = "ListAuditEvents"))]
-pub(super) async fn list_audit_events(
+#[tracing::instrument(skip_all)]
+pub(in crate::grpc::server) async fn list_audit_events(
     ctx: &Context,
     request: Request<pb::ListAuditEventsRequest>,
 ) -> Result<Response<pb::ListAuditEventsResponse>, Status> {
     let access = ctx
-        .authorize(&request, "ListAuditEvents", Action::Read, Scope::AuditRead)
+        .authorize(
+            &request,
+            Rpc::ListAuditEvents,
+            Action::Read,
+            Scope::AuditRead,
+        )
         .await?;
     let r = request.into_inner();
     let mut event = access.event();

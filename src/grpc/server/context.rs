@@ -2,9 +2,12 @@
 //! checked and its store chosen ([`Context::authorize`]).
 
 use super::auth::{AuthConfig, Authentication, Principal, Refusal, Scope};
-use super::error::{ServiceError, reason_of};
+use super::error::ServiceError;
 use super::lifecycle::Lifecycle;
-use crate::session::{Limits, Sessions};
+use super::method::Rpc;
+use crate::grpc::api::Reason;
+use crate::live::{Limits, Sessions};
+use crate::model::ActorKind;
 use crate::storage::{Action, AuditEvent, Store};
 use crate::sys::clock::now_us;
 use crate::sys::metrics::{Method as MethodLabel, MethodCode, Metrics, RefusalReason};
@@ -118,7 +121,7 @@ impl Context {
     pub async fn authorize<T>(
         &self,
         request: &Request<T>,
-        rpc: &'static str,
+        rpc: Rpc,
         action: Action,
         scope: Scope,
     ) -> Result<Access, Status> {
@@ -131,13 +134,13 @@ impl Context {
             tenant_id: String::new(),
             event_id: String::new(),
             recorded_at_us: 0,
-            actor_kind: "none".into(),
+            actor_kind: ActorKind::None,
             actor_id: String::new(),
             client_addr: request
                 .remote_addr()
                 .map(|a| a.to_string())
                 .unwrap_or_default(),
-            rpc: rpc.to_owned(),
+            rpc: rpc.as_str().to_owned(),
             action,
             patient_id: String::new(),
             session_id: String::new(),
@@ -153,7 +156,7 @@ impl Context {
             Authentication::Authenticated(p) => p,
         };
         event.tenant_id = principal.tenant.clone();
-        event.actor_kind = principal.kind.as_str().to_owned();
+        event.actor_kind = principal.kind;
         event.actor_id = principal.actor_id.clone();
         if !principal.allows(scope) {
             return Err(self
@@ -172,10 +175,10 @@ impl Context {
     /// a unary RPC, its time). A stream counts how its opening went.
     pub async fn observe<R>(
         &self,
-        method: &'static str,
-        unary: bool,
+        rpc: Rpc,
         call: impl Future<Output = Result<R, Status>>,
     ) -> Result<R, Status> {
+        let method = rpc.as_str();
         let started = std::time::Instant::now();
         let result = call.await;
         let m = &self.config.metrics;
@@ -189,7 +192,7 @@ impl Context {
                 code: code_name(code),
             })
             .inc();
-        if unary {
+        if rpc.is_unary() {
             m.handling_seconds
                 .get_or_create(&MethodLabel { method })
                 .observe(started.elapsed().as_secs_f64());
@@ -199,9 +202,10 @@ impl Context {
 
     async fn refuse(&self, mut event: AuditEvent, e: ServiceError) -> Status {
         let reason = match &e {
-            ServiceError::Unauthenticated(r) => r.as_str(),
-            _ => "MISSING_SCOPE",
-        };
+            ServiceError::Unauthenticated(r) => Reason::Unauthenticated(*r),
+            _ => Reason::MissingScope,
+        }
+        .as_str();
         self.config
             .metrics
             .auth_refusals
@@ -210,7 +214,7 @@ impl Context {
         let status: Status = e.into();
         stamp(&mut event);
         event.outcome = status.code() as i32;
-        event.reason = reason_of(&status).unwrap_or_default();
+        event.reason = reason_name(&status).unwrap_or_default();
         if let Err(e) = self.store.append_audit(&event).await {
             tracing::error!(error = %e, rpc = %event.rpc, "the audit row of a refused call was not written");
         }
@@ -263,7 +267,7 @@ impl Access {
         }
         if let Err(s) = &result {
             event.outcome = s.code() as i32;
-            event.reason = reason_of(s).unwrap_or_else(|| s.message().to_owned());
+            event.reason = reason_name(s).unwrap_or_else(|| s.message().to_owned());
         }
         match self.store.append_audit(&event).await {
             Ok(()) => result,
@@ -302,6 +306,11 @@ fn code_name(code: tonic::Code) -> &'static str {
         DataLoss => "DATA_LOSS",
         Unauthenticated => "UNAUTHENTICATED",
     }
+}
+
+/// The reason a status carries, as the audit log spells it.
+fn reason_name(status: &Status) -> Option<String> {
+    Reason::of(status).map(|r| r.as_str().to_owned())
 }
 
 fn stamp(e: &mut AuditEvent) {

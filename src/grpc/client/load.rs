@@ -5,9 +5,11 @@
 //! its angle batch. Bounded in time and count; the caller checks the
 //! address is loopback.
 
-use super::client::{BearerToken, Credentials, GaitClient, bearer, endpoint};
-use super::pb::{self, gait_service_client::GaitServiceClient, joint_angles_response::Msg as Out};
-use super::{CONNECTION_WINDOW_BYTES, STREAM_WINDOW_BYTES, requests};
+use super::{BearerToken, Credentials, GaitClient, bearer, endpoint, requests};
+use crate::grpc::api::{CONNECTION_WINDOW_BYTES, STREAM_WINDOW_BYTES};
+use crate::grpc::pb::{
+    self, gait_service_client::GaitServiceClient, joint_angles_response::Msg as Out,
+};
 use std::collections::VecDeque;
 use std::sync::atomic::{AtomicU64, Ordering};
 use std::sync::{Arc, Mutex, PoisonError};
@@ -127,7 +129,7 @@ pub async fn prepare(plan: LoadPlan) -> Result<Prepared, LoadError> {
             .map_err(connect_error)?;
         channels.push(ch);
     }
-    let (npose, motion) = requests::load_frames(plan.walking);
+    let (npose, motion) = load_frames(plan.walking);
     let npose = Arc::new(npose);
     let token =
         bearer(&plan.credentials).map_err(|e| tonic::Status::invalid_argument(e.to_string()))?;
@@ -396,4 +398,19 @@ impl OneStream {
 /// `d` in units of `unit_ns` nanoseconds, saturating at `u32::MAX`.
 fn saturating_u32(d: Duration, unit_ns: u128) -> u32 {
     (d.as_nanos() / unit_ns).min(u128::from(u32::MAX)) as u32
+}
+
+/// The simulated gait every load stream sends: the calibration's frames (the
+/// 2-s N-pose, and for walking 20 s of gait after it), and the motion
+/// after the N-pose.
+fn load_frames(walking: bool) -> (Vec<pb::ImuFrame>, Vec<pb::ImuFrame>) {
+    let sim = crate::sim::simulate(&crate::sim::SimOptions {
+        duration_s: if walking { 32.0 } else { 12.0 },
+        noise_deg: 0.5,
+        turn_deg_per_s: 10.0,
+        ..Default::default()
+    });
+    let frames = requests::recording_frames(&sim.recording, 0..sim.recording.len());
+    let calibration = frames[..if walking { 22 * 60 } else { 120 }].to_vec();
+    (calibration, frames[120..].to_vec())
 }

@@ -3,7 +3,8 @@
 //! the client half-closes.
 
 use super::error::ServiceError;
-use super::pb;
+use super::method::Rpc;
+use crate::grpc::pb;
 use tonic::{Status, Streaming};
 
 /// One message of a client stream, whatever the RPC.
@@ -17,15 +18,15 @@ pub enum Part<S> {
 pub trait StreamRequest: Send + 'static {
     type Start;
     /// The RPC's name, for messages.
-    const RPC: &'static str;
+    const RPC: Rpc;
     fn into_part(self) -> Part<Self::Start>;
 }
 
 macro_rules! stream_request {
-    ($request:ty, $start:ty, $msg:path, $rpc:literal) => {
+    ($request:ty, $start:ty, $msg:path, $rpc:expr) => {
         impl StreamRequest for $request {
             type Start = $start;
-            const RPC: &'static str = $rpc;
+            const RPC: Rpc = $rpc;
             fn into_part(self) -> Part<$start> {
                 use $msg as Msg;
                 match self.msg {
@@ -42,19 +43,19 @@ stream_request!(
     pb::CalibrateRequest,
     pb::CalibrationStart,
     pb::calibrate_request::Msg,
-    "Calibrate"
+    Rpc::Calibrate
 );
 stream_request!(
     pb::AlignRequest,
     pb::AlignStart,
     pb::align_request::Msg,
-    "AlignStream"
+    Rpc::AlignStream
 );
 stream_request!(
     pb::JointAnglesRequest,
     pb::SessionStart,
     pb::joint_angles_request::Msg,
-    "ComputeJointAngles"
+    Rpc::ComputeJointAngles
 );
 
 /// Reads the stream's first message, which must be its `start`.

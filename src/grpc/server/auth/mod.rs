@@ -8,13 +8,14 @@
 //! handler can audit a refusal before answering it (see
 //! `Context::authorize`).
 
-pub mod dev;
 mod jwt;
 mod peer;
 
+pub use crate::grpc::api::Refusal;
 pub use jwt::{JwksSource, JwtConfig, JwtVerifier};
 pub use peer::{SpiffeIdentity, spiffe_identity};
 
+pub use crate::model::ActorKind;
 use crate::storage::DEFAULT_TENANT;
 use std::sync::Arc;
 use tonic::Request;
@@ -61,26 +62,6 @@ impl Scope {
     }
 }
 
-/// How the caller proved who it is.
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
-pub enum ActorKind {
-    Token,
-    Certificate,
-    /// A server without authentication (loopback only): everyone is the
-    /// default tenant's.
-    Anonymous,
-}
-
-impl ActorKind {
-    pub const fn as_str(self) -> &'static str {
-        match self {
-            ActorKind::Token => "token",
-            ActorKind::Certificate => "certificate",
-            ActorKind::Anonymous => "anonymous",
-        }
-    }
-}
-
 /// An authenticated caller.
 #[derive(Clone, Debug, PartialEq, Eq)]
 pub struct Principal {
@@ -105,44 +86,6 @@ impl Principal {
 
     pub fn allows(&self, scope: Scope) -> bool {
         self.scopes & scope.bit() != 0
-    }
-}
-
-/// Why a caller was not authenticated: the machine-readable reasons.
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
-pub enum Refusal {
-    /// No token and no client certificate.
-    NoCredentials,
-    /// Not a JWT, or a JWT without the claims gaitq needs.
-    MalformedToken,
-    Expired,
-    WrongIssuer,
-    WrongAudience,
-    BadSignature,
-    /// `alg` is neither ES256 nor RS256 (`none` and HS* included).
-    RefusedAlgorithm,
-    /// No key of the JWKS matches the token's `kid` and `alg`.
-    UnknownKey,
-    /// A client certificate without a gaitq SPIFFE id.
-    BadCertificate,
-    /// A token and a certificate of two different clinics.
-    ClinicMismatch,
-}
-
-impl Refusal {
-    pub const fn as_str(self) -> &'static str {
-        match self {
-            Refusal::NoCredentials => "NO_CREDENTIALS",
-            Refusal::MalformedToken => "MALFORMED_TOKEN",
-            Refusal::Expired => "TOKEN_EXPIRED",
-            Refusal::WrongIssuer => "WRONG_ISSUER",
-            Refusal::WrongAudience => "WRONG_AUDIENCE",
-            Refusal::BadSignature => "BAD_SIGNATURE",
-            Refusal::RefusedAlgorithm => "REFUSED_ALGORITHM",
-            Refusal::UnknownKey => "UNKNOWN_KEY",
-            Refusal::BadCertificate => "BAD_CERTIFICATE",
-            Refusal::ClinicMismatch => "CLINIC_MISMATCH",
-        }
     }
 }
 

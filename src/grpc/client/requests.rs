@@ -1,13 +1,31 @@
-//! The wire requests a client sends, built in one place for the gateway
-//! client, the load generator and the tests.
+//! The wire requests a client sends, built in one place for the gateway,
+//! the load generator and the tests.
 
-use super::convert;
-use super::pb;
+use crate::grpc::api::convert::quaternion;
+use crate::grpc::pb;
+use crate::kinematics::{CalibrationMethod, LegHeadings};
 use crate::model::Recording;
 
 /// Frames `range` of a recording as wire frames (`seq` = index + 1).
 pub fn recording_frames(rec: &Recording, range: std::ops::Range<usize>) -> Vec<pb::ImuFrame> {
-    range.map(|i| convert::imu_frame(rec, i)).collect()
+    range.map(|i| imu_frame(rec, i)).collect()
+}
+
+/// Frame `i` of a recording on the wire (what a gateway sends): `seq = i + 1`.
+pub fn imu_frame(rec: &Recording, i: usize) -> pb::ImuFrame {
+    let o = &rec.frames[i].orientations;
+    let q = |k: usize| o[k].as_ref().map(quaternion);
+    pb::ImuFrame {
+        seq: i as u64 + 1,
+        timestamp_us: (rec.times[i] * 1e6).round() as i64,
+        pelvis: q(0),
+        left_thigh: q(1),
+        right_thigh: q(2),
+        left_shank: q(3),
+        right_shank: q(4),
+        left_foot: q(5),
+        right_foot: q(6),
+    }
 }
 
 /// An N-pose calibration start for `patient_id`; an empty axis is `+z`.
@@ -23,7 +41,7 @@ pub fn calibration_start(patient_id: &str, pelvis_forward_axis: &str) -> pb::Cal
 /// How a client asks to calibrate.
 #[derive(Clone, Debug, PartialEq)]
 pub struct CalibrationRequest {
-    pub method: crate::kinematics::CalibrationMethod,
+    pub method: CalibrationMethod,
     /// The declared pelvis forward axis (`+z`, `-x`, … or `x,y,z`).
     pub pelvis_forward_axis: String,
     /// Walking: the N-pose at the start of the frames, seconds.
@@ -31,7 +49,7 @@ pub struct CalibrationRequest {
     /// Walking: use the N-pose method when the movement cannot calibrate.
     pub fallback_to_static: bool,
     /// Walking: how the legs' headings are tied to the pelvis sensor's.
-    pub leg_headings: crate::kinematics::LegHeadings,
+    pub leg_headings: LegHeadings,
 }
 
 impl Default for CalibrationRequest {
@@ -51,23 +69,14 @@ pub fn calibration_start_for(
     patient_id: &str,
     request: &CalibrationRequest,
 ) -> pb::CalibrationStart {
-    use crate::kinematics::{CalibrationMethod, LegHeadings};
-    let method = match request.method {
-        CalibrationMethod::NPose => pb::CalibrationMethod::NPose,
-        CalibrationMethod::Walking => pb::CalibrationMethod::Walking,
-    };
     pb::CalibrationStart {
-        method: method as i32,
+        method: pb::CalibrationMethod::from(request.method) as i32,
         npose_seconds: match request.method {
             CalibrationMethod::Walking => request.npose_seconds,
             CalibrationMethod::NPose => 0.0,
         },
         fallback_to_static: request.fallback_to_static,
-        leg_headings: match request.leg_headings {
-            LegHeadings::Auto => pb::LegHeadings::Auto,
-            LegHeadings::Independent => pb::LegHeadings::Independent,
-            LegHeadings::Trusted => pb::LegHeadings::Trusted,
-        } as i32,
+        leg_headings: pb::LegHeadings::from(request.leg_headings) as i32,
         ..calibration_start(patient_id, &request.pelvis_forward_axis)
     }
 }
@@ -112,19 +121,4 @@ pub fn session_frames(frames: Vec<pb::ImuFrame>) -> pb::JointAnglesRequest {
             frames,
         })),
     }
-}
-
-/// The simulated gait every load stream sends: the calibration's frames (the
-/// 2-s N-pose, and for walking 20 s of gait after it), and the motion
-/// after the N-pose.
-pub fn load_frames(walking: bool) -> (Vec<pb::ImuFrame>, Vec<pb::ImuFrame>) {
-    let sim = crate::sim::simulate(&crate::sim::SimOptions {
-        duration_s: if walking { 32.0 } else { 12.0 },
-        noise_deg: 0.5,
-        turn_deg_per_s: 10.0,
-        ..Default::default()
-    });
-    let frames = recording_frames(&sim.recording, 0..sim.recording.len());
-    let calibration = frames[..if walking { 22 * 60 } else { 120 }].to_vec();
-    (calibration, frames[120..].to_vec())
 }

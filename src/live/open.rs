@@ -3,8 +3,9 @@
 //! id of another clinic gets the very answer of an id that does not exist. Everything is checked and the calibration is
 //! resolved before anything is written, so a refused open changes nothing.
 
-use super::{SessionRecord, SessionState, SessionStatus};
 use crate::kinematics::StreamSolver;
+use crate::model::PatientId;
+use crate::session::{SessionRecord, SessionState, SessionStatus};
 use crate::storage::{AuditEvent, StorageError, Store, StoredCalibration};
 use crate::sys::clock::now_us;
 
@@ -64,25 +65,9 @@ pub enum OpenError {
 /// Labels longer than this are refused.
 pub const MAX_LABEL_CHARS: usize = 200;
 
-/// `[A-Za-z0-9._:-]{1,128}`: an opaque pseudonymous id, never a name.
-pub fn validate_patient_id(id: &str) -> Result<(), String> {
-    if id.is_empty() {
-        return Err("is required".into());
-    }
-    let ok = id.len() <= 128
-        && id
-            .bytes()
-            .all(|b| b.is_ascii_alphanumeric() || b"._:-".contains(&b));
-    if ok {
-        Ok(())
-    } else {
-        Err("must be 1 to 128 characters of A-Z a-z 0-9 . _ : - (an opaque pseudonymous id, never a name)".into())
-    }
-}
-
 /// The patient id is well formed and registered.
 pub async fn known_patient(store: &Store, patient_id: &str) -> Result<(), OpenError> {
-    validate_patient_id(patient_id).map_err(|message| OpenError::Invalid {
+    PatientId::parse(patient_id).map_err(|message| OpenError::Invalid {
         field: "patient_id",
         message,
     })?;
@@ -299,14 +284,5 @@ mod tests {
             Err(OpenError::Held { until_us, .. }) => assert!(until_us > now_us()),
             other => panic!("{:?}", other.map(|(r, _)| r.status)),
         }
-    }
-
-    #[test]
-    fn patient_ids_are_opaque_tokens() {
-        assert!(validate_patient_id("p-0042.a:b_c").is_ok());
-        assert_eq!(validate_patient_id("").unwrap_err(), "is required");
-        assert!(validate_patient_id("Jane Doe").is_err());
-        assert!(validate_patient_id(&"x".repeat(129)).is_err());
-        assert!(validate_patient_id(&"x".repeat(128)).is_ok());
     }
 }

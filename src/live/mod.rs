@@ -1,18 +1,22 @@
-//! A session while it streams: each frame through the rules and the
-//! solver, checkpoints in the background, and the final save with the gait
+//! A session while it streams: how it opens or resumes (`open`), each
+//! frame through the rules and the solver, checkpoints in the background,
+//! the leases that hold it (`lease`), and the final save with the gait
 //! figures. The transport decides when a session ends; this decides what
-//! is saved.
+//! is saved. Above the storage; no protobuf.
 
-use super::lease::{LiveSet, Registered, Renewer, renew_leases};
-use super::{FrameOutcome, RawFrame, SessionRecord, SessionStatus};
+mod lease;
+pub mod open;
+
 use crate::kinematics::gait::SessionFigures;
 use crate::kinematics::{FrameAngles, StreamSolver};
+use crate::session::{FrameOutcome, RawFrame, SessionRecord, SessionStatus};
 use crate::storage::{
     Action, AuditEvent, CheckpointResult, CheckpointWriter, PendingCheckpoint, StorageError, Store,
     StoredFrame,
 };
 use crate::sys::clock::now_us;
 use crate::sys::metrics::Metrics;
+use lease::{LiveSet, Registered, Renewer, renew_leases};
 use std::sync::Arc;
 use std::time::{Duration, Instant};
 use tokio::sync::Semaphore;

@@ -10,16 +10,18 @@
 //! `interrupted` in the background. Final saves run in their own task, so a
 //! drop in the middle of one cannot cut it short.
 
-use super::auth::Scope;
-use super::context::Access;
-use super::context::Context;
-use super::convert;
-use super::error::ServiceError;
-use super::inbound::{Batches, first_start};
-use super::lifecycle::{SHUTDOWN_MESSAGE, StreamGuard};
-use super::pb;
-use crate::session::open::{OpenRequest, open};
-use crate::session::{Ingested, Live, RawFrame, SessionRecord, SessionStatus};
+use crate::grpc::api::convert;
+use crate::grpc::pb;
+use crate::grpc::server::auth::Scope;
+use crate::grpc::server::context::Access;
+use crate::grpc::server::context::Context;
+use crate::grpc::server::error::ServiceError;
+use crate::grpc::server::inbound::{Batches, first_start};
+use crate::grpc::server::lifecycle::{SHUTDOWN_MESSAGE, StreamGuard};
+use crate::grpc::server::method::Rpc;
+use crate::live::open::{OpenRequest, open};
+use crate::live::{Ingested, Live};
+use crate::session::{RawFrame, SessionRecord, SessionStatus};
 use crate::storage::{Action, AuditEvent, StorageError};
 use crate::sys::metrics::Metrics;
 use std::pin::Pin;
@@ -31,15 +33,15 @@ pub type JointAnglesResponses = Pin<
     Box<dyn tokio_stream::Stream<Item = Result<pb::JointAnglesResponse, Status>> + Send + 'static>,
 >;
 
-#[tracing::instrument(skip_all, fields(rpc = "ComputeJointAngles", patient_ref = tracing::field::Empty, session_id = tracing::field::Empty, calibration_id = tracing::field::Empty))]
-pub(super) async fn compute_joint_angles(
+#[tracing::instrument(skip_all, fields(patient_ref = tracing::field::Empty, session_id = tracing::field::Empty, calibration_id = tracing::field::Empty))]
+pub(in crate::grpc::server) async fn compute_joint_angles(
     svc: &Context,
     request: Request<Streaming<pb::JointAnglesRequest>>,
 ) -> Result<Response<JointAnglesResponses>, Status> {
     let access = svc
         .authorize(
             &request,
-            "ComputeJointAngles",
+            Rpc::ComputeJointAngles,
             Action::Create,
             Scope::Stream,
         )
@@ -154,7 +156,7 @@ struct State {
     slot: Slot,
     inbound: Streaming<pb::JointAnglesRequest>,
     /// Resolves when the server stops; made once for the whole stream.
-    stopped: super::lifecycle::Stopped,
+    stopped: crate::grpc::server::lifecycle::Stopped,
     batches: Batches,
     metrics: Arc<Metrics>,
 }

@@ -127,6 +127,27 @@ impl LifecycleControl {
     pub fn open_streams(&self) -> watch::Receiver<usize> {
         self.open.subscribe()
     }
+
+    /// The streams' part of a shutdown: new streams are refused, open ones
+    /// get `drain` to finish by themselves, then every stream still open
+    /// is told to stop (it saves its session as interrupted); returns when
+    /// the last one has ended.
+    pub async fn shut_down_streams(&self, drain: std::time::Duration) {
+        self.start_draining();
+        let mut count = self.open_streams();
+        if tokio::time::timeout(drain, count.wait_for(|n| *n == 0))
+            .await
+            .is_err()
+        {
+            tracing::info!(
+                open = *count.borrow(),
+                "drain period over: interrupting open streams"
+            );
+        }
+        self.stop_streams();
+        let _ = count.wait_for(|n| *n == 0).await;
+        tracing::info!("every stream closed and saved");
+    }
 }
 
 impl Drop for LifecycleControl {

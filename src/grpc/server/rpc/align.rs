@@ -2,16 +2,17 @@
 //! task reads the client and answers through a bounded channel; a failed
 //! send means the client left.
 
-use super::auth::Scope;
-use super::context::Access;
-use super::context::Context;
-use super::convert;
-use super::error::ServiceError;
-use super::inbound::{Batches, first_start};
-use super::lifecycle::{SHUTDOWN_MESSAGE, StreamGuard};
-use super::pb;
+use crate::grpc::api::convert;
+use crate::grpc::pb;
+use crate::grpc::server::auth::Scope;
+use crate::grpc::server::context::Access;
+use crate::grpc::server::context::Context;
+use crate::grpc::server::error::ServiceError;
+use crate::grpc::server::inbound::{Batches, first_start};
+use crate::grpc::server::lifecycle::{SHUTDOWN_MESSAGE, StreamGuard};
+use crate::grpc::server::method::Rpc;
 use crate::kinematics::StreamSolver;
-use crate::session::open::{known_patient, resolve_calibration};
+use crate::live::open::{known_patient, resolve_calibration};
 use crate::session::{Admission, FrameGate, RawFrame};
 use crate::storage::{Action, AuditEvent, Store, StoredCalibration};
 use tokio::sync::mpsc;
@@ -33,13 +34,13 @@ enum End {
     Shutdown,
 }
 
-#[tracing::instrument(skip_all, fields(rpc = "AlignStream", patient_ref = tracing::field::Empty, calibration_id = tracing::field::Empty))]
-pub(super) async fn align_stream(
+#[tracing::instrument(skip_all, fields(patient_ref = tracing::field::Empty, calibration_id = tracing::field::Empty))]
+pub(in crate::grpc::server) async fn align_stream(
     svc: &Context,
     request: Request<Streaming<pb::AlignRequest>>,
 ) -> Result<Response<AlignResponses>, Status> {
     let access = svc
-        .authorize(&request, "AlignStream", Action::Execute, Scope::Stream)
+        .authorize(&request, Rpc::AlignStream, Action::Execute, Scope::Stream)
         .await?;
     let mut event = access.event();
     let opened = open_stream(svc, &access, request.into_inner(), &mut event).await;

@@ -1,0 +1,96 @@
+//! A session's summary on the wire: its counts, every angle's range,
+//! the gait figures or repetitions, and the heading states.
+
+use crate::grpc::pb;
+use crate::kinematics::gait::{SessionFigures, SideFigures};
+use crate::kinematics::heading::JointHeading;
+use crate::kinematics::{AngleKind, Joint};
+use crate::session::{SessionRecord, SessionState};
+use crate::sys::clock::rfc3339;
+
+fn angle_summaries(state: &SessionState) -> Vec<pb::AngleSummary> {
+    let mut out = Vec::with_capacity(18);
+    for j in Joint::ALL {
+        for k in AngleKind::ALL {
+            if let Some(s) = state.stats.get(j.index(), k.index()) {
+                out.push(pb::AngleSummary {
+                    angle: j.angle_column(k),
+                    min: s.min,
+                    max: s.max,
+                    mean: s.mean,
+                    range_of_motion: s.range(),
+                });
+            }
+        }
+    }
+    out
+}
+
+pub fn session_summary(s: &SessionRecord) -> pb::SessionSummary {
+    pb::SessionSummary {
+        session_id: s.session_id.clone(),
+        patient_id: s.patient_id.clone(),
+        calibration_id: s.calibration_id.clone(),
+        status: pb::SessionStatus::from(s.status) as i32,
+        frames_accepted: s.state.accepted,
+        frames_rejected: s.state.rejected,
+        frames_duplicate: s.state.duplicate,
+        duration_s: s.state.duration_s(),
+        angles: angle_summaries(&s.state),
+        label: s.label.clone(),
+        started_at: rfc3339(s.started_at_us),
+        ended_at: s.ended_at_us.map(rfc3339).unwrap_or_default(),
+        gait: match &s.state.figures {
+            Some(SessionFigures::Gait {
+                cadence_steps_per_min,
+                sides,
+                rom_symmetry_pct,
+            }) => Some(pb::GaitSummary {
+                cadence_steps_per_min: *cadence_steps_per_min,
+                left: Some(side_gait(&sides[0])),
+                right: Some(side_gait(&sides[1])),
+                rom_symmetry_pct: rom_symmetry_pct.iter().flatten().copied().collect(),
+            }),
+            _ => None,
+        },
+        repetitions: match &s.state.figures {
+            Some(SessionFigures::Repetitions { joint, count }) => Some(pb::Repetitions {
+                angle: joint.angle_column(AngleKind::Flexion),
+                count: *count as u32,
+            }),
+            _ => None,
+        },
+        heading: s
+            .state
+            .heading
+            .as_ref()
+            .map(joint_headings)
+            .unwrap_or_default(),
+    }
+}
+
+fn side_gait(s: &SideFigures) -> pb::SideGait {
+    pb::SideGait {
+        strides: s.strides as u32,
+        stride_time_mean_s: s.stride_time_mean_s,
+        stride_time_cv_pct: s.stride_time_cv_pct,
+        stance_fraction: s.stance_fraction,
+        initial_contacts_s: s.events.initial_contacts.clone(),
+        toe_offs_s: s.events.toe_offs.clone(),
+    }
+}
+
+/// Every joint's heading correction on the wire.
+pub fn joint_headings(h: &[JointHeading; 6]) -> Vec<pb::JointHeading> {
+    Joint::ALL
+        .iter()
+        .zip(h)
+        .map(|(j, h)| pb::JointHeading {
+            joint: j.name(),
+            state: pb::HeadingState::from(h.state) as i32,
+            rating: h.rating,
+            offset_deg: h.offset_deg,
+            reanchors: h.reanchors,
+        })
+        .collect()
+}

@@ -1,0 +1,6 @@
+//! The handlers, one file per family of RPCs.
+
+pub(super) mod align;
+pub(super) mod calibrate;
+pub(super) mod joint_angles;
+pub(super) mod queries;
