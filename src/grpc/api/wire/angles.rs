@@ -1,5 +1,10 @@
 //! The angles a stream answers with: `JointAnglesResponse { angles:
 //! AngleBatch }`.
+//!
+//! Each message written here is destructured field by field, without
+//! `..`: a field added to the proto stops the build until its encoding is
+//! decided here (written by hand, or left to prost as `rejected` and
+//! `heading` are), and the tests' generators set every field.
 
 use super::{
     Part, Reader, frame, once, put_batch, put_field_into, put_scalar, scalars, varint_len,
@@ -7,28 +12,53 @@ use super::{
 use crate::grpc::pb;
 use prost::bytes::BufMut;
 
-fn joints(f: &pb::AngleFrame) -> [Option<&pb::JointAngles>; 6] {
-    [
-        f.left_hip.as_ref(),
-        f.right_hip.as_ref(),
-        f.left_knee.as_ref(),
-        f.right_knee.as_ref(),
-        f.left_ankle.as_ref(),
-        f.right_ankle.as_ref(),
-    ]
+/// A frame's seq, time stamp and joints.
+fn fields(f: &pb::AngleFrame) -> (u64, i64, [Option<&pb::JointAngles>; 6]) {
+    let pb::AngleFrame {
+        seq,
+        timestamp_us,
+        left_hip,
+        right_hip,
+        left_knee,
+        right_knee,
+        left_ankle,
+        right_ankle,
+    } = f;
+    (
+        *seq,
+        *timestamp_us,
+        [
+            left_hip.as_ref(),
+            right_hip.as_ref(),
+            left_knee.as_ref(),
+            right_knee.as_ref(),
+            left_ankle.as_ref(),
+            right_ankle.as_ref(),
+        ],
+    )
 }
 
 impl Part for pb::JointAngles {
     fn len(&self) -> usize {
-        let values = [self.flexion, self.adduction, self.internal_rotation];
+        let pb::JointAngles {
+            flexion,
+            adduction,
+            internal_rotation,
+        } = *self;
+        let values = [flexion, adduction, internal_rotation];
         9 * values.iter().filter(|&&v| v != 0.0).count()
     }
 
     fn put(&self, out: &mut [u8], at: &mut usize) {
+        let pb::JointAngles {
+            flexion,
+            adduction,
+            internal_rotation,
+        } = *self;
         for (key, v) in [
-            (0x09, self.flexion),
-            (0x11, self.adduction),
-            (0x19, self.internal_rotation),
+            (0x09, flexion),
+            (0x11, adduction),
+            (0x19, internal_rotation),
         ] {
             if v != 0.0 {
                 put_scalar(out, at, key, &v.to_le_bytes());
@@ -41,33 +71,43 @@ impl Part for pb::JointAngles {
 /// anything else (a summary, rejected frames, heading reports), which
 /// prost then encodes.
 pub fn encode_response(r: &pb::JointAnglesResponse, buf: &mut impl BufMut) -> bool {
-    let Some(pb::joint_angles_response::Msg::Angles(b)) = &r.msg else {
+    let pb::JointAnglesResponse { msg } = r;
+    let Some(pb::joint_angles_response::Msg::Angles(b)) = msg else {
         return false;
     };
-    if !b.rejected.is_empty() || !b.heading.is_empty() {
+    let pb::AngleBatch {
+        frames,
+        rejected,
+        duplicates,
+        session_id,
+        durable_seq,
+        heading,
+    } = b;
+    // Rare: left to prost.
+    if !rejected.is_empty() || !heading.is_empty() {
         return false;
     }
+    let (duplicates, durable_seq) = (*duplicates, *durable_seq);
     let mut rest = 0;
-    if b.duplicates != 0 {
-        rest += 1 + varint_len(b.duplicates);
+    if duplicates != 0 {
+        rest += 1 + varint_len(duplicates);
     }
-    if !b.session_id.is_empty() {
-        rest += 1 + varint_len(b.session_id.len() as u64) + b.session_id.len();
+    if !session_id.is_empty() {
+        rest += 1 + varint_len(session_id.len() as u64) + session_id.len();
     }
-    if b.durable_seq != 0 {
-        rest += 1 + varint_len(b.durable_seq);
+    if durable_seq != 0 {
+        rest += 1 + varint_len(durable_seq);
     }
-    let frames = b.frames.iter().map(|f| (f.seq, f.timestamp_us, joints(f)));
-    put_batch(buf, 0x0a, frames, rest); // JointAnglesResponse.angles
-    if b.duplicates != 0 {
-        put_field_into(buf, 0x18, b.duplicates);
+    put_batch(buf, 0x0a, frames.iter().map(fields), rest); // JointAnglesResponse.angles
+    if duplicates != 0 {
+        put_field_into(buf, 0x18, duplicates);
     }
-    if !b.session_id.is_empty() {
-        put_field_into(buf, 0x22, b.session_id.len() as u64);
-        buf.put_slice(b.session_id.as_bytes());
+    if !session_id.is_empty() {
+        put_field_into(buf, 0x22, session_id.len() as u64);
+        buf.put_slice(session_id.as_bytes());
     }
-    if b.durable_seq != 0 {
-        put_field_into(buf, 0x28, b.durable_seq);
+    if durable_seq != 0 {
+        put_field_into(buf, 0x28, durable_seq);
     }
     true
 }
@@ -161,25 +201,51 @@ mod tests {
                     right_ankle: joint(rng),
                 })
                 .collect(),
+            // Mostly none, so that most answers take the hand-written path.
+            rejected: (0..rng.below(8).saturating_sub(6))
+                .map(|_| pb::RejectedFrame {
+                    seq: rng.varint_value(),
+                    reason: "r".repeat(rng.below(3) as usize),
+                })
+                .collect(),
             duplicates: rng.varint_value(),
             session_id: "é".repeat(rng.below(100) as usize),
             durable_seq: rng.varint_value(),
-            ..Default::default()
+            heading: (0..rng.below(8).saturating_sub(6))
+                .map(|_| pb::JointHeading {
+                    joint: "left_knee".repeat(rng.below(2) as usize),
+                    state: rng.below(4) as i32,
+                    rating: rng.value(),
+                    offset_deg: rng.value(),
+                    reanchors: rng.below(3) as u32,
+                })
+                .collect(),
         };
         pb::JointAnglesResponse {
             msg: Some(pb::joint_angles_response::Msg::Angles(batch)),
         }
     }
 
+    /// Whether an answer is of the form written by hand: no rejected
+    /// frames and no heading report.
+    fn by_hand(r: &pb::JointAnglesResponse) -> bool {
+        match &r.msg {
+            Some(pb::joint_angles_response::Msg::Angles(b)) => {
+                b.rejected.is_empty() && b.heading.is_empty()
+            }
+            _ => false,
+        }
+    }
+
     #[test]
     fn angles_are_written_byte_for_byte_as_prost_writes_them() {
-        writes_as_prost(7, angles, encode_response);
+        writes_as_prost(7, angles, by_hand, encode_response);
     }
 
     #[test]
     fn angles_are_read_as_prost_reads_them_or_left_to_it() {
         // Among the mutations, session ids cut inside a character.
-        reads_as_prost(17, angles, decode_response);
+        reads_as_prost(17, angles, by_hand, decode_response);
     }
 
     #[test]

@@ -1,36 +1,50 @@
 //! The frames a gateway sends: `JointAnglesRequest { frames: FrameBatch }`.
+//!
+//! Each message written here is destructured field by field, without
+//! `..`: a field added to the proto stops the build until its encoding is
+//! decided here, and the tests' generators set every field.
 
 use super::{Part, Reader, frame, put_batch, put_scalar, scalars};
 use crate::grpc::pb;
 use prost::bytes::BufMut;
 
-fn segments(f: &pb::ImuFrame) -> [Option<&pb::Quaternion>; 7] {
-    [
-        f.pelvis.as_ref(),
-        f.left_thigh.as_ref(),
-        f.right_thigh.as_ref(),
-        f.left_shank.as_ref(),
-        f.right_shank.as_ref(),
-        f.left_foot.as_ref(),
-        f.right_foot.as_ref(),
-    ]
+/// A frame's seq, time stamp and sensors.
+fn fields(f: &pb::ImuFrame) -> (u64, i64, [Option<&pb::Quaternion>; 7]) {
+    let pb::ImuFrame {
+        seq,
+        timestamp_us,
+        pelvis,
+        left_thigh,
+        right_thigh,
+        left_shank,
+        right_shank,
+        left_foot,
+        right_foot,
+    } = f;
+    (
+        *seq,
+        *timestamp_us,
+        [
+            pelvis.as_ref(),
+            left_thigh.as_ref(),
+            right_thigh.as_ref(),
+            left_shank.as_ref(),
+            right_shank.as_ref(),
+            left_foot.as_ref(),
+            right_foot.as_ref(),
+        ],
+    )
 }
 
 impl Part for pb::Quaternion {
     fn len(&self) -> usize {
-        5 * [self.w, self.x, self.y, self.z]
-            .iter()
-            .filter(|&&v| v != 0.0)
-            .count()
+        let pb::Quaternion { w, x, y, z } = *self;
+        5 * [w, x, y, z].iter().filter(|&&v| v != 0.0).count()
     }
 
     fn put(&self, out: &mut [u8], at: &mut usize) {
-        for (key, v) in [
-            (0x0d, self.w),
-            (0x15, self.x),
-            (0x1d, self.y),
-            (0x25, self.z),
-        ] {
+        let pb::Quaternion { w, x, y, z } = *self;
+        for (key, v) in [(0x0d, w), (0x15, x), (0x1d, y), (0x25, z)] {
             if v != 0.0 {
                 put_scalar(out, at, key, &v.to_le_bytes());
             }
@@ -41,14 +55,11 @@ impl Part for pb::Quaternion {
 /// Encodes a request of frames as prost would, or returns `false` for a
 /// `start` (or no message), which prost then encodes.
 pub fn encode_request(r: &pb::JointAnglesRequest, buf: &mut impl BufMut) -> bool {
-    let Some(pb::joint_angles_request::Msg::Frames(b)) = &r.msg else {
+    let pb::JointAnglesRequest { msg } = r;
+    let Some(pb::joint_angles_request::Msg::Frames(pb::FrameBatch { frames })) = msg else {
         return false;
     };
-    let frames = b
-        .frames
-        .iter()
-        .map(|f| (f.seq, f.timestamp_us, segments(f)));
-    put_batch(buf, 0x12, frames, 0); // JointAnglesRequest.frames
+    put_batch(buf, 0x12, frames.iter().map(fields), 0); // JointAnglesRequest.frames
     true
 }
 
@@ -162,7 +173,7 @@ mod tests {
 
     #[test]
     fn frames_are_written_byte_for_byte_as_prost_writes_them() {
-        writes_as_prost(5, frames_request, encode_request);
+        writes_as_prost(5, frames_request, |_| true, encode_request);
         let start = pb::JointAnglesRequest {
             msg: Some(pb::joint_angles_request::Msg::Start(Default::default())),
         };
@@ -173,7 +184,7 @@ mod tests {
 
     #[test]
     fn frames_are_read_as_prost_reads_them_or_left_to_it() {
-        reads_as_prost(11, frames_request, decode_request);
+        reads_as_prost(11, frames_request, |_| true, decode_request);
     }
 
     #[test]

@@ -239,40 +239,56 @@ fn frame<T, const N: usize>(
 mod testing {
     use prost::Message;
 
-    /// Holds `ours` to prost's bytes on 5,000 random messages.
+    /// Holds `ours` to prost's bytes on 5,000 random messages: it writes
+    /// those that `by_hand` says are its own, byte for byte, and leaves
+    /// every other one to prost without writing a byte.
     pub fn writes_as_prost<M: Message>(
         seed: u64,
         make: impl Fn(&mut Rng) -> M,
+        by_hand: impl Fn(&M) -> bool,
         ours: impl Fn(&M, &mut Vec<u8>) -> bool,
     ) {
         let mut rng = Rng::new(seed);
         for _ in 0..5000 {
             let m = make(&mut rng);
             let mut out = Vec::new();
-            assert!(ours(&m, &mut out));
-            assert_eq!(out, m.encode_to_vec());
+            assert_eq!(ours(&m, &mut out), by_hand(&m));
+            if by_hand(&m) {
+                assert_eq!(out, m.encode_to_vec());
+            } else {
+                assert!(out.is_empty());
+            }
         }
     }
 
     /// Holds `ours` to prost's reading of 5,000 random messages, which it
-    /// must take, and of 20,000 mutated ones, which it may leave to prost.
-    /// Values compare by how they print (NaN is not equal to itself;
-    /// -0.0 prints apart from 0.0).
+    /// must take where `by_hand` says they are its own (and leave to prost
+    /// otherwise), and of 20,000 mutations of its own form, which it may
+    /// leave to prost. Values compare by how they print (NaN is not equal
+    /// to itself; -0.0 prints apart from 0.0).
     pub fn reads_as_prost<M: Message + Default + std::fmt::Debug>(
         seed: u64,
         make: impl Fn(&mut Rng) -> M,
+        by_hand: impl Fn(&M) -> bool,
         ours: impl Fn(&[u8]) -> Option<M>,
     ) {
         let prost = |b: &[u8]| M::decode(b).ok().map(|m| format!("{m:?}"));
         let mut rng = Rng::new(seed);
         for _ in 0..5000 {
-            let bytes = make(&mut rng).encode_to_vec();
-            let m = ours(&bytes).expect("the canonical form");
-            assert_eq!(Some(format!("{m:?}")), prost(&bytes));
+            let m = make(&mut rng);
+            let bytes = m.encode_to_vec();
+            match ours(&bytes) {
+                Some(ours) => assert_eq!(Some(format!("{ours:?}")), prost(&bytes)),
+                None => assert!(!by_hand(&m), "the canonical form: {m:?}"),
+            }
         }
         let mut taken = 0;
         for _ in 0..20_000 {
-            let mut bytes = make(&mut rng).encode_to_vec();
+            // Mutations of the hand-written form (the rest go to prost whole).
+            let m = std::iter::repeat_with(|| make(&mut rng))
+                .find(&by_hand)
+                .expect("an endless generator");
+            let mut bytes = m.encode_to_vec();
             rng.mutate(&mut bytes);
             if let Some(m) = ours(&bytes) {
                 taken += 1;
