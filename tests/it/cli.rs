@@ -1,24 +1,12 @@
 //! The `gaitq` binary on the shared fixtures (copied into tests/data).
 
-use crate::support::data;
+use crate::process::{gaitq, tmp};
+use common::offline::data;
 use gaitq::formats::read_angles;
 use gaitq::kinematics::{AngleKind, Joint};
 use gaitq::model::AngleSeries;
-use std::path::{Path, PathBuf};
-use std::process::{Command, Output};
-
-fn gaitq(args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_gaitq"))
-        .args(args)
-        .output()
-        .expect("run gaitq")
-}
-
-fn tmp(name: &str) -> PathBuf {
-    let dir = std::env::temp_dir().join(format!("gaitq-it-{}", std::process::id()));
-    std::fs::create_dir_all(&dir).unwrap();
-    dir.join(name)
-}
+use std::path::Path;
+use std::process::Command;
 
 fn angles_of(input: &Path, out: &Path) -> (AngleSeries, String) {
     let o = gaitq(&[
@@ -152,7 +140,7 @@ fn simulate_then_angles_reproduces_the_truth() {
     let (got, _) = angles_of(&rec, &tmp("sim-angles.csv"));
     let truth = read_angles(&truth).unwrap();
     assert_eq!(got.len(), 700);
-    assert!(crate::support::max_series_diff(&got, &truth) < 1e-5);
+    assert!(common::offline::max_series_diff(&got, &truth) < 1e-5);
 }
 
 #[test]
@@ -183,7 +171,7 @@ fn a_crooked_pelvis_sensor_with_drifting_headings_through_the_cli() {
         assert!(o.status.success(), "{stderr}");
         (read_angles(&out).unwrap(), stderr)
     };
-    let worst = |got: &AngleSeries| crate::support::worst_rmse(&truth, got);
+    let worst = |got: &AngleSeries| common::offline::worst_rmse(&truth, got);
     let (fixed, _) = run(&[]);
     let (walked, stderr) = run(&["--method", "walking", "--walk-seconds", "20"]);
     assert!(
@@ -259,7 +247,7 @@ fn serve_keeps_its_data_in_gaitq_db_and_stops_cleanly_on_sigterm() {
     std::fs::create_dir_all(&dir).unwrap();
     let _ = std::fs::remove_file(dir.join("gaitq.db"));
     let mut child = KillOnDrop(
-        Command::new(env!("CARGO_BIN_EXE_gaitq"))
+        crate::process::command()
             .arg("serve")
             .current_dir(&dir)
             .env("GAITQ_LISTEN", "127.0.0.1:0")
@@ -433,7 +421,7 @@ fn serve_options_come_from_the_command_line_then_the_environment_then_the_file()
          checkpoint_seconds = 2.5\nlog_key = \"s3cret-key\"\ncors_origins = [\"https://a.example\"]\ngrpc_web = true\n",
     )
     .unwrap();
-    let o = Command::new(env!("CARGO_BIN_EXE_gaitq"))
+    let o = crate::process::command()
         .args(["serve", "--config"])
         .arg(&file)
         .args(["--drain-seconds", "1", "--print-config"])
@@ -464,7 +452,7 @@ fn serve_options_come_from_the_command_line_then_the_environment_then_the_file()
     assert!(!out.contains("s3cret"), "a secret printed:\n{out}");
     // What the file may say is what serve takes.
     std::fs::write(&file, "max_batch_frame = 3\n").unwrap();
-    let o = Command::new(env!("CARGO_BIN_EXE_gaitq"))
+    let o = crate::process::command()
         .args(["serve", "--print-config", "--config"])
         .arg(&file)
         .output()

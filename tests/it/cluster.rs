@@ -3,7 +3,8 @@
 //! SIGKILL in the middle of 30 live sessions, and every session ends
 //! completed on the other two with every frame exactly once.
 
-use crate::app::{Backend, fresh_database};
+use crate::process::free_port;
+use common::app::{Backend, fresh_database};
 use gaitq::grpc::client::{ReplayOptions, replay};
 use gaitq::session::SessionStatus;
 use gaitq::storage::{DatabaseUrl, Store};
@@ -17,7 +18,7 @@ use std::time::Duration;
 const SESSIONS: usize = 30;
 
 fn start_server(url: &str, port: u16, id: &str) -> Child {
-    let mut child = Command::new(env!("CARGO_BIN_EXE_gaitq"))
+    let mut child = crate::process::command()
         .args(["serve", "--listen", &format!("127.0.0.1:{port}")])
         .args(["--database", url, "--server-id", id, "--lease-seconds", "2"])
         .args(["--checkpoint-seconds", "0.3"])
@@ -57,14 +58,6 @@ async fn spread(listener: tokio::net::TcpListener, backends: Vec<SocketAddr>) {
     }
 }
 
-fn free_port() -> u16 {
-    std::net::TcpListener::bind("127.0.0.1:0")
-        .unwrap()
-        .local_addr()
-        .unwrap()
-        .port()
-}
-
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn three_servers_one_killed_every_session_completes_on_the_others() {
     let Some((url, pg)) = fresh_database(Backend::Postgres, "").await else {
@@ -95,7 +88,7 @@ async fn three_servers_one_killed_every_session_completes_on_the_others() {
             label: "cluster".into(),
             speed: 2.0,
             max_retries: 20,
-            ..crate::app::gateway(format!("http://{proxy_addr}"), &format!("p-node-{i}"), &rec)
+            ..common::wire::gateway(format!("http://{proxy_addr}"), &format!("p-node-{i}"), &rec)
         };
         let rec = rec.clone();
         gateways.spawn(async move { (i, replay(&opt, &rec, |_| {}).await) });
@@ -133,7 +126,7 @@ async fn three_servers_one_killed_every_session_completes_on_the_others() {
             .await
             .unwrap();
         assert_eq!(sessions.len(), 1);
-        crate::app::assert_every_frame_once(
+        common::app::assert_every_frame_once(
             &store,
             &sessions[0].session_id,
             total,
@@ -148,7 +141,7 @@ async fn three_servers_one_killed_every_session_completes_on_the_others() {
         let _ = s.wait();
     }
     if let Some((base, name)) = pg {
-        crate::app::drop_database(&base, &name).await;
+        common::app::drop_database(&base, &name).await;
     }
     eprintln!("cluster: {resumed} of {SESSIONS} sessions resumed on another server");
 }

@@ -1,8 +1,9 @@
 //! Every refusal carries a machine-readable reason (and the field at
 //! fault) as gRPC error details, the way a client branches on it.
 
-use crate::app::*;
-use crate::both_backends;
+use common::app::*;
+use common::both_backends;
+use common::wire::*;
 use gaitq::grpc::api::Reason;
 use gaitq::grpc::pb;
 use gaitq::grpc::server::ServerConfig;
@@ -28,25 +29,6 @@ fn expect(s: &tonic::Status, code: Code, reason: &str, field: &str) {
         "{}",
         s.message()
     );
-}
-
-async fn stream_error(app: &TestApp, reqs: Vec<pb::JointAnglesRequest>) -> tonic::Status {
-    use tokio_stream::StreamExt;
-    let mut stream = match app
-        .client
-        .clone()
-        .compute_joint_angles(tokio_stream::iter(reqs))
-        .await
-    {
-        Ok(r) => r.into_inner(),
-        Err(s) => return s,
-    };
-    while let Some(msg) = stream.next().await {
-        if let Err(s) = msg {
-            return s;
-        }
-    }
-    panic!("the stream ended without an error");
 }
 
 async fn refusals_carry_their_reason_and_field(b: Backend) {

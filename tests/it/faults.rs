@@ -4,7 +4,8 @@
 //! address, and the gateway resumes after the durable watermark. Every
 //! session ends completed, holding seqs 1..N exactly once.
 
-use crate::app::{Backend, fresh_database};
+use crate::process::free_port;
+use common::app::{Backend, fresh_database};
 use gaitq::grpc::client::{ReplayOptions, replay};
 use gaitq::session::SessionStatus;
 use gaitq::storage::{DatabaseUrl, Store};
@@ -25,7 +26,7 @@ struct Server {
 
 impl Server {
     fn start(url: &str, port: u16) -> Server {
-        let mut child = Command::new(env!("CARGO_BIN_EXE_gaitq"))
+        let mut child = crate::process::command()
             .args(["serve", "--listen", &format!("127.0.0.1:{port}")])
             .args(["--database", url, "--server-id", "fault-server"])
             .args(["--checkpoint-seconds", "0.2", "--drain-seconds", "1"])
@@ -70,14 +71,6 @@ impl Drop for Server {
     }
 }
 
-fn free_port() -> u16 {
-    std::net::TcpListener::bind("127.0.0.1:0")
-        .unwrap()
-        .local_addr()
-        .unwrap()
-        .port()
-}
-
 async fn sigkill_at_random_points_loses_nothing(b: Backend) {
     let file = std::env::temp_dir().join(format!("gaitq-faults-{}.db", uuid::Uuid::new_v4()));
     let Some((url, pg)) = fresh_database(b, &format!("sqlite://{}", file.display())).await else {
@@ -101,7 +94,7 @@ async fn sigkill_at_random_points_loses_nothing(b: Backend) {
             // Four times real time: a session streams for about 3.5 s.
             speed: 4.0,
             max_retries: 30,
-            ..crate::app::gateway(format!("http://127.0.0.1:{port}"), &patient, &rec)
+            ..common::wire::gateway(format!("http://127.0.0.1:{port}"), &patient, &rec)
         };
         let answered = Arc::new(AtomicU64::new(0));
         let seen = answered.clone();
@@ -150,16 +143,16 @@ async fn sigkill_at_random_points_loses_nothing(b: Backend) {
             .unwrap();
         let sessions = store.list_sessions(&patient, 10, None).await.unwrap();
         assert_eq!(sessions.len(), 1, "one session for {patient}");
-        crate::app::assert_every_frame_once(&store, &summary.session_id, total, &patient).await;
+        common::app::assert_every_frame_once(&store, &summary.session_id, total, &patient).await;
         assert_eq!(sessions[0].state.gate.seen().ranges(), &[(1, total)]);
         store.close().await;
     }
     assert!(kills >= SESSIONS * (KILLS_PER_SESSION - 1), "{kills} kills");
     drop(server);
     if let Some((base, name)) = pg {
-        crate::app::drop_database(&base, &name).await;
+        common::app::drop_database(&base, &name).await;
     }
     let _ = std::fs::remove_file(&file);
 }
 
-crate::both_backends!(sigkill_at_random_points_loses_nothing);
+common::both_backends!(sigkill_at_random_points_loses_nothing);

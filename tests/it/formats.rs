@@ -1,7 +1,7 @@
 //! The import formats: round trips through every writer, every rule, and
 //! the real Xsens MTw trial.
 
-use crate::support::{data, solve};
+use common::offline::{data, solve};
 use gaitq::analysis::{Window, solve_recording};
 use gaitq::formats::{self, mot, mvnx, sto, xsens};
 use gaitq::kinematics::{AngleKind, CalibrationOptions, Joint, JointKind, Side};

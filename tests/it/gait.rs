@@ -1,7 +1,7 @@
 //! Gait analytics against a simulated walk whose events are known from the
 //! motion model itself (not from the sensors).
 
-use crate::support::solve;
+use common::offline::solve;
 use gaitq::analysis::Window;
 use gaitq::kinematics::gait::{analyze, repetitions};
 use gaitq::kinematics::{Calibration, CalibrationOptions, JointKind, Segment, Side, Solver};

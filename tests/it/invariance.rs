@@ -1,7 +1,7 @@
 //! What must not change the angles: the global heading, the sensor mounts,
 //! the direction the subject faces, the side (mirrored), the sign of q.
 
-use crate::support::{max_series_diff, solve};
+use common::offline::{max_series_diff, solve};
 use gaitq::kinematics::rotation::elementary;
 use gaitq::kinematics::{Axis, Joint, Quat, Segment};
 use gaitq::model::Recording;

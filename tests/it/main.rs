@@ -1,6 +1,6 @@
-//! gaitq's integration tests: one binary, one module per area.
+//! gaitq's integration tests: one module per area; the helpers both test
+//! binaries share are the `common` crate (`tests/common/`).
 
-mod app;
 mod cli;
 mod cluster;
 mod errors;
@@ -10,10 +10,10 @@ mod gait;
 mod invariance;
 mod metrics;
 mod phi;
+mod process;
 mod security;
 mod service;
 mod storage;
-mod support;
 mod tools;
 mod traces;
 mod walking;

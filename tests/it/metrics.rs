@@ -1,6 +1,6 @@
 //! The metrics page, scraped over loopback after a known session.
 
-use crate::app::*;
+use common::wire::*;
 use gaitq::grpc::pb;
 use gaitq::grpc::server::{Listeners, ServerConfig};
 use tokio::io::{AsyncReadExt, AsyncWriteExt};

@@ -15,7 +15,7 @@ fn neither_the_patient_id_nor_the_label_reaches_any_log() {
     std::fs::create_dir_all(&dir).unwrap();
     let db = dir.join("phi.db");
     let _ = std::fs::remove_file(&db);
-    let mut server = Command::new(env!("CARGO_BIN_EXE_gaitq"))
+    let mut server = crate::process::command()
         .args([
             "serve",
             "--listen",
@@ -52,7 +52,7 @@ fn neither_the_patient_id_nor_the_label_reaches_any_log() {
         let _ = err.read_to_string(&mut rest);
         rest
     });
-    let replay = Command::new(env!("CARGO_BIN_EXE_gaitq"))
+    let replay = crate::process::command()
         .args(["replay", "--server", &format!("http://127.0.0.1:{port}")])
         .args([
             "--patient",
@@ -62,7 +62,7 @@ fn neither_the_patient_id_nor_the_label_reaches_any_log() {
             "--npose-seconds",
             "2",
         ])
-        .arg(crate::support::data("synthetic/gait_noisefree.csv"))
+        .arg(common::offline::data("synthetic/gait_noisefree.csv"))
         .env("RUST_LOG", "debug")
         .output()
         .unwrap();

@@ -2,8 +2,9 @@
 //! sessions are saved together, and a round that fails saves none of them
 //! and gives every session its frames back.
 
-use crate::app::{Backend, calibrate_on, fixture, spawn_app};
-use crate::both_backends;
+use common::app::{Backend, spawn_app};
+use common::both_backends;
+use common::wire::{calibrate_on, fixture};
 use gaitq::kinematics::FrameAngles;
 use gaitq::session::{SessionRecord, SessionStatus};
 use gaitq::storage::{CheckpointWriter, Store, StoredFrame};
@@ -187,4 +188,4 @@ async fn a_session_is_held_by_one_server_at_a_time(b: Backend) {
     app.finish().await;
 }
 
-crate::both_backends!(a_session_is_held_by_one_server_at_a_time);
+common::both_backends!(a_session_is_held_by_one_server_at_a_time);

@@ -1,25 +1,14 @@
 //! The tools around the service: report, replay (with a cut connection),
 //! and the demo.
 
-use crate::app::*;
+use crate::process::{gaitq, tmp};
+use common::app::*;
+use common::proxy::Proxy;
+use common::wire::*;
 use gaitq::grpc::client::{ReplayOptions, replay};
 use gaitq::session::SessionStatus;
-use std::process::Command;
 use std::sync::Arc;
 use std::sync::atomic::{AtomicU64, Ordering};
-
-fn tmp(name: &str) -> std::path::PathBuf {
-    let dir = std::env::temp_dir().join(format!("gaitq-tools-{}", std::process::id()));
-    std::fs::create_dir_all(&dir).unwrap();
-    dir.join(name)
-}
-
-fn gaitq(args: &[&str]) -> std::process::Output {
-    Command::new(env!("CARGO_BIN_EXE_gaitq"))
-        .args(args)
-        .output()
-        .unwrap()
-}
 
 #[test]
 fn the_report_has_its_sections_and_charts() {
@@ -114,7 +103,7 @@ async fn replay_survives_a_cut_connection_with_every_frame_once(b: Backend) {
         batch: 20,
         speed: 4.0,
         max_retries: 8,
-        ..crate::app::gateway(format!("http://{}", proxy.addr), "p-replay", &rec)
+        ..common::wire::gateway(format!("http://{}", proxy.addr), "p-replay", &rec)
     };
     let acked = Arc::new(AtomicU64::new(0));
     let seen = acked.clone();
@@ -156,7 +145,7 @@ async fn replay_survives_a_cut_connection_with_every_frame_once(b: Backend) {
     app.finish().await;
 }
 
-crate::both_backends!(replay_survives_a_cut_connection_with_every_frame_once);
+common::both_backends!(replay_survives_a_cut_connection_with_every_frame_once);
 
 #[test]
 fn the_demo_runs_and_writes_its_report() {
@@ -190,7 +179,7 @@ async fn a_report_of_a_stored_session_has_its_curves_and_gait_cycles() {
         label: "walk".into(),
         batch: 100,
         max_retries: 1,
-        ..crate::app::gateway(format!("http://{}", app.addr), "p-report", &sim.recording)
+        ..common::wire::gateway(format!("http://{}", app.addr), "p-report", &sim.recording)
     };
     let outcome = replay(&opt, &sim.recording, |_| {}).await.unwrap();
     let id = outcome.summary.unwrap().session_id;
@@ -205,10 +194,7 @@ async fn a_report_of_a_stored_session_has_its_curves_and_gait_cycles() {
         out.to_str().unwrap().to_owned(),
     ];
     let o = tokio::task::spawn_blocking(move || {
-        Command::new(env!("CARGO_BIN_EXE_gaitq"))
-            .args(&args)
-            .output()
-            .unwrap()
+        crate::process::command().args(&args).output().unwrap()
     })
     .await
     .unwrap();
@@ -239,7 +225,7 @@ async fn the_load_generator_runs_bounded_and_reports() {
     let timeline = tmp("timeline.csv");
     let timeline_arg = timeline.to_str().unwrap().to_owned();
     let o = tokio::task::spawn_blocking(move || {
-        Command::new(env!("CARGO_BIN_EXE_gaitq"))
+        crate::process::command()
             .args([
                 "load",
                 "--server",
@@ -303,7 +289,7 @@ async fn the_load_generator_runs_bounded_and_reports() {
         assert!(r[2] <= r[3] && r[3] <= r[4] && r[2] > 0.0, "{csv}");
     }
     // Loopback only.
-    let o = Command::new(env!("CARGO_BIN_EXE_gaitq"))
+    let o = crate::process::command()
         .args(["load", "--server", "http://10.0.0.1:50051"])
         .output()
         .unwrap();
@@ -318,7 +304,7 @@ async fn the_health_command_says_whether_a_server_serves() {
     let server = format!("http://{}", app.addr);
     let ask = |server: String| {
         tokio::task::spawn_blocking(move || {
-            Command::new(env!("CARGO_BIN_EXE_gaitq"))
+            crate::process::command()
                 .args(["health", "--server", &server])
                 .output()
                 .unwrap()

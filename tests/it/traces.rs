@@ -50,7 +50,7 @@ async fn an_rpc_span_reaches_the_collector_with_the_callers_parent() {
             .add_service(service)
             .serve_with_incoming(tonic::transport::server::TcpIncoming::from(listener)),
     );
-    let mut gaitq = Command::new(env!("CARGO_BIN_EXE_gaitq"))
+    let mut gaitq = crate::process::command()
         .args([
             "serve",
             "--listen",

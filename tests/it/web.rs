@@ -1,7 +1,8 @@
 //! grpc-web: a browser front end reads a stored session over HTTP/1.1,
 //! with the CORS answer of an allowed origin.
 
-use crate::app::*;
+use common::app::*;
+use common::wire::*;
 use gaitq::grpc::pb;
 use gaitq::grpc::server::ServerConfig;
 use prost::Message;

@@ -5,7 +5,8 @@
 //! The disk is a small ext4 image, loop-mounted; where that cannot be set
 //! up (no root, no loop device) the tests say so and pass.
 
-use crate::app::{TestApp, assert_every_frame_once, gateway, spawn_app_at};
+use common::app::{TestApp, assert_every_frame_once, spawn_app_at};
+use common::wire::gateway;
 use gaitq::grpc::api::Reason;
 use gaitq::grpc::client::{ReplayOptions, ReplayOutcome, replay};
 use gaitq::grpc::pb;

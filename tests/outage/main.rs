@@ -5,16 +5,9 @@
 //! binary of its own, so that no other test runs while the database is
 //! down.
 
-#[allow(dead_code)]
-#[path = "../it/app.rs"]
-mod app;
-#[allow(dead_code)]
-#[path = "../it/support.rs"]
-mod support;
-
 mod disk;
 
-use app::{Backend, spawn_app_with};
+use common::app::{Backend, spawn_app_with};
 use gaitq::grpc::api::Reason;
 use gaitq::grpc::client::{ReplayOptions, replay};
 use gaitq::grpc::pb;
@@ -90,7 +83,7 @@ async fn postgres_stopped_and_started_under_live_streams_loses_nothing() {
             batch: 6,
             // Real time: ten seconds of frames after the two-second N-pose.
             speed: 1.0,
-            ..app::gateway(
+            ..common::wire::gateway(
                 format!("http://{}", app.addr),
                 &format!("p-outage-{i}"),
                 &rec,
@@ -127,8 +120,13 @@ async fn postgres_stopped_and_started_under_live_streams_loses_nothing() {
         let s = outcome.summary.unwrap();
         assert_eq!(s.status, Some(SessionStatus::Completed), "gateway {i}");
         assert_eq!(s.frames_accepted, total, "gateway {i}");
-        app::assert_every_frame_once(&app.store, &s.session_id, total, &format!("gateway {i}"))
-            .await;
+        common::app::assert_every_frame_once(
+            &app.store,
+            &s.session_id,
+            total,
+            &format!("gateway {i}"),
+        )
+        .await;
         done += 1;
     }
     assert_eq!(done, STREAMS);

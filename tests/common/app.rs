@@ -2,19 +2,13 @@
 //! (in-memory SQLite, or a new PostgreSQL database when
 //! GAITQ_TEST_DATABASE_URL is set), and a typed client.
 
-use gaitq::grpc::client::ReplayOptions;
-use gaitq::grpc::client::requests;
-use gaitq::grpc::pb;
 use gaitq::grpc::pb::gait_service_client::GaitServiceClient;
-use gaitq::grpc::pb::joint_angles_response::Msg;
 use gaitq::grpc::server::{self, ServeError, ServerConfig};
-use gaitq::model::Recording;
 use gaitq::storage::{DatabaseUrl, Store};
 use std::io::Write;
 use std::sync::Once;
 use tokio::sync::oneshot;
 use tokio::task::JoinHandle;
-use tokio_stream::StreamExt;
 use tonic::transport::Channel;
 
 pub use gaitq::storage::Backend;
@@ -217,46 +211,6 @@ macro_rules! both_backends {
     };
 }
 
-/// Frames `range` of a recording as wire frames (`seq` = index + 1).
-pub fn imu_frames(rec: &Recording, range: std::ops::Range<usize>) -> Vec<pb::ImuFrame> {
-    requests::recording_frames(rec, range)
-}
-
-pub fn fixture(name: &str) -> Recording {
-    gaitq::formats::read_recording(&crate::support::data(name)).unwrap()
-}
-
-/// An N-pose calibration stream for `patient` in messages of `batch` frames.
-pub fn calibrate_requests(
-    patient: &str,
-    frames: Vec<pb::ImuFrame>,
-    batch: usize,
-) -> Vec<pb::CalibrateRequest> {
-    requests::calibrate_requests(requests::calibration_start(patient, ""), &frames, batch)
-}
-
-/// Calibrates `patient` on the fixture's first two seconds.
-pub async fn calibrate_on(app: &TestApp, patient: &str, rec: &Recording) -> pb::Calibration {
-    let window = rec.window(0.0, 2.0);
-    let reqs = calibrate_requests(patient, imu_frames(rec, window), 5);
-    app.client
-        .clone()
-        .calibrate(tokio_stream::iter(reqs))
-        .await
-        .expect("calibrate")
-        .into_inner()
-        .calibration
-        .unwrap()
-}
-
-pub fn session_start(patient: &str) -> pb::JointAnglesRequest {
-    requests::session_start(patient, "10 m walk", None)
-}
-
-pub fn frames_request(frames: Vec<pb::ImuFrame>) -> pb::JointAnglesRequest {
-    requests::session_frames(frames)
-}
-
 /// Waits (bounded) until `f` holds; for state that another task writes.
 pub async fn eventually<F, Fut>(what: &str, mut f: F)
 where
@@ -281,78 +235,6 @@ pub async fn until_interrupted(store: &Store, id: &str) {
     .await;
 }
 
-/// A TCP forwarder between a client and the server that a test can cut,
-/// as a network failure would: both sockets close at once.
-pub struct Proxy {
-    pub addr: std::net::SocketAddr,
-    conns: std::sync::Arc<std::sync::Mutex<Vec<JoinHandle<()>>>>,
-    accept: JoinHandle<()>,
-}
-
-impl Proxy {
-    pub async fn start(target: std::net::SocketAddr) -> Proxy {
-        let listener = tokio::net::TcpListener::bind("127.0.0.1:0").await.unwrap();
-        let addr = listener.local_addr().unwrap();
-        let conns = std::sync::Arc::new(std::sync::Mutex::new(Vec::new()));
-        let list = conns.clone();
-        let accept = tokio::spawn(async move {
-            while let Ok((mut inbound, _)) = listener.accept().await {
-                let conn = tokio::spawn(async move {
-                    if let Ok(mut outbound) = tokio::net::TcpStream::connect(target).await {
-                        let _ = tokio::io::copy_bidirectional(&mut inbound, &mut outbound).await;
-                    }
-                });
-                list.lock().unwrap().push(conn);
-            }
-        });
-        Proxy {
-            addr,
-            conns,
-            accept,
-        }
-    }
-
-    /// Drops every forwarded connection (new ones still go through).
-    pub fn cut(&self) {
-        for c in self.conns.lock().unwrap().drain(..) {
-            c.abort();
-        }
-    }
-
-    pub async fn client(&self) -> GaitServiceClient<Channel> {
-        let channel = Channel::from_shared(format!("http://{}", self.addr))
-            .unwrap()
-            .connect()
-            .await
-            .unwrap();
-        GaitServiceClient::new(channel)
-    }
-}
-
-impl Drop for Proxy {
-    fn drop(&mut self) {
-        self.accept.abort();
-        self.cut();
-    }
-}
-
-/// A test gateway's options: calibrate on the recording's first two
-/// seconds, then stream as fast as the server takes it; tests override
-/// what they need.
-pub fn gateway(server: String, patient: &str, rec: &Recording) -> ReplayOptions {
-    ReplayOptions {
-        server,
-        credentials: Default::default(),
-        patient_id: patient.to_owned(),
-        label: "test".into(),
-        batch: 10,
-        speed: 0.0,
-        calibration_frames: Some(rec.window(0.0, 2.0)),
-        calibration: Default::default(),
-        max_retries: 10,
-    }
-}
-
 /// Session `session_id` as stored holds seqs 1..=total, each exactly once.
 pub async fn assert_every_frame_once(store: &Store, session_id: &str, total: u64, what: &str) {
     let seqs: Vec<u64> = store
@@ -367,77 +249,4 @@ pub async fn assert_every_frame_once(store: &Store, session_id: &str, total: u64
         (1..=total).collect::<Vec<_>>(),
         "{what}: every frame exactly once"
     );
-}
-
-/// A wire angle frame's six joints, `[flexion, adduction, internal
-/// rotation]` each, in `Joint::ALL` order.
-pub fn angles_of(f: &pb::AngleFrame) -> [Option<[f64; 3]>; 6] {
-    [
-        &f.left_hip,
-        &f.right_hip,
-        &f.left_knee,
-        &f.right_knee,
-        &f.left_ankle,
-        &f.right_ankle,
-    ]
-    .map(|j| {
-        j.as_ref()
-            .map(|a| [a.flexion, a.adduction, a.internal_rotation])
-    })
-}
-
-/// Runs a whole session: start, the batches, half-close. Returns the
-/// angle batches and the summary.
-pub async fn run_session(
-    app: &TestApp,
-    start: pb::JointAnglesRequest,
-    batches: Vec<Vec<pb::ImuFrame>>,
-) -> Result<(Vec<pb::AngleBatch>, pb::SessionSummary), tonic::Status> {
-    let mut reqs = vec![start];
-    reqs.extend(batches.into_iter().map(frames_request));
-    let mut stream = app
-        .client
-        .clone()
-        .compute_joint_angles(tokio_stream::iter(reqs))
-        .await?
-        .into_inner();
-    let mut batches = Vec::new();
-    while let Some(msg) = stream.next().await {
-        match msg?.msg {
-            Some(Msg::Angles(b)) => batches.push(b),
-            Some(Msg::Summary(s)) => {
-                assert!(stream.next().await.is_none(), "nothing after the summary");
-                return Ok((batches, *s));
-            }
-            None => panic!("empty response"),
-        }
-    }
-    panic!("the stream ended without a summary");
-}
-
-/// Opens a session stream on `client` with `start`; the test sends the
-/// rest and may drop or cut it.
-pub async fn open_stream_on(
-    mut client: GaitServiceClient<Channel>,
-    start: pb::JointAnglesRequest,
-) -> (
-    tokio::sync::mpsc::Sender<pb::JointAnglesRequest>,
-    tonic::Streaming<pb::JointAnglesResponse>,
-) {
-    let (tx, rx) = tokio::sync::mpsc::channel(8);
-    tx.send(start).await.unwrap();
-    let stream = client
-        .compute_joint_angles(tokio_stream::wrappers::ReceiverStream::new(rx))
-        .await
-        .unwrap()
-        .into_inner();
-    (tx, stream)
-}
-
-/// The next response, which must be an angle batch.
-pub async fn next_batch(stream: &mut tonic::Streaming<pb::JointAnglesResponse>) -> pb::AngleBatch {
-    match stream.next().await.unwrap().unwrap().msg {
-        Some(Msg::Angles(b)) => b,
-        other => panic!("expected angles, got {other:?}"),
-    }
 }

@@ -1,4 +1,6 @@
-//! Helpers shared by the integration tests.
+//! The offline side of a test: the shared fixtures (copied into
+//! `tests/data`), recordings solved offline, and how far two angle series
+//! are apart.
 
 use gaitq::analysis::{Window, solve_recording};
 use gaitq::kinematics::{CalibrationOptions, FrameAngles};
@@ -7,8 +9,9 @@ use gaitq::model::Recording;
 use std::path::PathBuf;
 
 pub fn data(path: &str) -> PathBuf {
+    // This crate sits in tests/common of the gaitq package.
     PathBuf::from(env!("CARGO_MANIFEST_DIR"))
-        .join("tests/data")
+        .join("../data")
         .join(path)
 }
 

@@ -1,0 +1,141 @@
+//! Clinics and scopes: another clinic's ids are not found, a read-only
+//! token cannot stream.
+use super::*;
+
+async fn another_clinics_ids_are_not_found_like_missing_ones(b: Backend) {
+    let pki = Pki::new();
+    let Some(app) = token_app(b, &pki).await else {
+        return;
+    };
+    let token_a = pki.token("clinic-a", ALL_SCOPES, 300);
+    let token_b = pki.token("clinic-b", ALL_SCOPES, 300);
+    let mut b_client = client(&app, &pki.credentials(Some(token_b), None)).await;
+    let s = stream_session(&mut b_client, "p-of-b", "walk")
+        .await
+        .unwrap();
+    let mut a = client(&app, &pki.credentials(Some(token_a), None)).await;
+    let foreign = a
+        .get_session(pb::GetSessionRequest {
+            session_id: s.session_id.clone(),
+        })
+        .await
+        .unwrap_err();
+    let missing = a
+        .get_session(pb::GetSessionRequest {
+            session_id: uuid::Uuid::new_v4().to_string(),
+        })
+        .await
+        .unwrap_err();
+    assert_eq!(foreign.code(), Code::NotFound);
+    assert_eq!(
+        (foreign.message(), foreign.details()),
+        (missing.message(), missing.details()),
+        "the same answer, byte for byte"
+    );
+    // The same for the frames, the calibration and the patient.
+    let angles = a
+        .get_session_angles(pb::GetSessionAnglesRequest {
+            session_id: s.session_id.clone(),
+        })
+        .await
+        .unwrap_err();
+    assert_eq!(
+        (angles.code(), angles.message()),
+        (missing.code(), missing.message())
+    );
+    let cal_foreign = a
+        .get_calibration(pb::GetCalibrationRequest {
+            calibration_id: s.calibration_id.clone(),
+        })
+        .await
+        .unwrap_err();
+    let cal_missing = a
+        .get_calibration(pb::GetCalibrationRequest {
+            calibration_id: "c-none".into(),
+        })
+        .await
+        .unwrap_err();
+    assert_eq!(
+        (
+            cal_foreign.code(),
+            cal_foreign.message(),
+            cal_foreign.details()
+        ),
+        (
+            cal_missing.code(),
+            cal_missing.message(),
+            cal_missing.details()
+        )
+    );
+    let list = |patient: &str| pb::ListSessionsRequest {
+        patient_id: patient.into(),
+        ..Default::default()
+    };
+    let p_foreign = a.list_sessions(list("p-of-b")).await.unwrap_err();
+    let p_missing = a.list_sessions(list("p-nobody")).await.unwrap_err();
+    assert_eq!(
+        (p_foreign.code(), p_foreign.message(), p_foreign.details()),
+        (p_missing.code(), p_missing.message(), p_missing.details())
+    );
+    // B still sees its own.
+    let own = b_client
+        .get_session(pb::GetSessionRequest {
+            session_id: s.session_id.clone(),
+        })
+        .await
+        .unwrap()
+        .into_inner();
+    assert_eq!(own.frames_accepted, 200);
+    app.finish().await;
+}
+
+async fn a_read_only_token_cannot_stream_and_stores_nothing(b: Backend) {
+    let pki = Pki::new();
+    let Some(app) = token_app(b, &pki).await else {
+        return;
+    };
+    let reader = pki.token("clinic-a", "gaitq.read", 300);
+    let mut c = client(&app, &pki.credentials(Some(reader), None)).await;
+    let e = stream_session(&mut c, "p-ro", "walk").await.unwrap_err();
+    assert_eq!(e.code(), Code::PermissionDenied);
+    assert_eq!(Reason::of(&e).map(Reason::as_str), Some("MISSING_SCOPE"));
+    let mut reqs = vec![requests::session_start("p-ro", "walk", None)];
+    reqs.push(requests::session_frames(requests::recording_frames(
+        &rec(),
+        0..10,
+    )));
+    let e = c
+        .compute_joint_angles(tokio_stream::iter(reqs))
+        .await
+        .unwrap_err();
+    assert_eq!(e.code(), Code::PermissionDenied);
+    let store = app.store.for_tenant("clinic-a");
+    assert!(!store.patient_exists("p-ro").await.unwrap());
+    assert!(
+        store
+            .list_sessions("p-ro", 10, None)
+            .await
+            .unwrap()
+            .is_empty()
+    );
+    // Only the two refusals are in the log.
+    let rows = store
+        .list_audit(&Default::default(), 10, None)
+        .await
+        .unwrap();
+    assert_eq!(rows.len(), 2, "{rows:?}");
+    assert!(
+        rows.iter()
+            .all(|r| r.outcome == Code::PermissionDenied as i32)
+    );
+    assert_eq!(
+        rows.iter().map(|r| r.rpc.as_str()).collect::<Vec<_>>(),
+        ["ComputeJointAngles", "Calibrate"]
+    );
+    app.finish().await;
+}
+
+both_backends!(
+    another_clinics_ids_are_not_found_like_missing_ones,
+    a_read_only_token_cannot_stream_and_stores_nothing,
+);
