@@ -1,29 +1,29 @@
 # gaitq's image. Two ways to get the binary:
 #   build from source:            buildah bud -f deploy/Dockerfile --target runtime .
-#   package a built one (CI):     cargo build --release, then
+#   package a built one (CI):     cargo build --profile dist, then
 #     buildah bud -f deploy/Dockerfile --build-arg BINARY_STAGE=prebuilt --target runtime .
 # RUNTIME_BASE is any Debian bookworm base (a local one where no registry is
 # reachable: see deploy/README.md).
 ARG RUNTIME_BASE=debian:bookworm-slim
 ARG BINARY_STAGE=build
 # The built binary the prebuilt stage packages.
-ARG BINARY=target/release/gaitq
+ARG BINARY=target/dist/gaitq
 
 FROM rust:1.95-bookworm AS build
 WORKDIR /src
 COPY . .
-RUN cargo build --release --locked --bin gaitq
+RUN cargo build --profile dist --locked --bin gaitq
 
 FROM scratch AS prebuilt
 ARG BINARY
-COPY ${BINARY} /src/target/release/gaitq
+COPY ${BINARY} /src/target/dist/gaitq
 
 # hadolint ignore=DL3006
 FROM ${BINARY_STAGE} AS binary
 
 # hadolint ignore=DL3006
 FROM ${RUNTIME_BASE} AS runtime
-COPY --from=binary /src/target/release/gaitq /usr/local/bin/gaitq
+COPY --from=binary /src/target/dist/gaitq /usr/local/bin/gaitq
 COPY --chown=10001:10001 deploy/data/ /var/lib/gaitq/
 # A numeric user, so that runAsNonRoot can check it; no shell is needed to run.
 USER 10001:10001

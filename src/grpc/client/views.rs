@@ -1,5 +1,6 @@
 //! What the client returns: its own types, not the wire's.
 
+use crate::grpc::pb;
 use crate::kinematics::gait::SideEvents;
 use crate::session::SessionStatus;
 
@@ -77,10 +78,5 @@ pub struct Rejected {
 
 /// A status as the wire spells it: `COMPLETED`, …; `?` for none.
 pub fn status_name(status: Option<SessionStatus>) -> &'static str {
-    match status {
-        Some(SessionStatus::Open) => "OPEN",
-        Some(SessionStatus::Completed) => "COMPLETED",
-        Some(SessionStatus::Interrupted) => "INTERRUPTED",
-        None => "?",
-    }
+    status.map_or("?", |s| pb::SessionStatus::from(s).as_str_name())
 }
