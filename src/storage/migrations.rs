@@ -108,7 +108,10 @@ mod tests {
             let ours: Vec<_> = ours.iter().map(key).collect();
             let folder: Vec<_> = folder.iter().map(key).collect();
             assert!(!ours.is_empty());
-            assert_eq!(ours, folder, "{dir}: add new files to storage/migrations.rs");
+            assert_eq!(
+                ours, folder,
+                "{dir}: add new files to storage/migrations.rs"
+            );
         }
     }
 
