@@ -7,13 +7,15 @@
 
 mod stream;
 
+pub use stream::Sample;
+
 use super::{BearerToken, Credentials, bearer, endpoint, requests};
 use crate::grpc::api::{CONNECTION_WINDOW_BYTES, STREAM_WINDOW_BYTES};
 use crate::grpc::pb::{self, gait_service_client::GaitServiceClient};
-use std::sync::atomic::{AtomicU64, Ordering};
-use std::sync::{Arc, Mutex, PoisonError};
+use std::sync::Arc;
+use std::sync::atomic::Ordering;
 use std::time::{Duration, Instant};
-use stream::OneStream;
+use stream::{OneStream, Totals, lock};
 use tonic::transport::Channel;
 
 /// What to send.
@@ -50,14 +52,6 @@ pub enum LoadError {
     Task(#[from] tokio::task::JoinError),
 }
 
-/// One answered message: when it was sent (ms from the start) and how
-/// long its answer took (µs).
-#[derive(Clone, Copy, Debug)]
-pub struct Sample {
-    pub sent_ms: u32,
-    pub latency_us: u32,
-}
-
 /// What a run measured.
 #[derive(Debug, Default)]
 pub struct LoadResult {
@@ -82,29 +76,12 @@ pub struct LoadResult {
     pub durable_lag_frames: Vec<u32>,
 }
 
-#[derive(Default)]
-pub(super) struct Totals {
-    opens: Mutex<Vec<u32>>,
-    /// Every answered message, added by each stream when it ends.
-    samples: Mutex<Vec<Sample>>,
-    durable_lag: Mutex<Vec<u32>>,
-    frames: AtomicU64,
-    errors: AtomicU64,
-    rejected: AtomicU64,
-    last_batch_us: AtomicU64,
-    summary_wait_us: AtomicU64,
-}
-
 /// Connected, with every stream's patient calibrated: ready to run.
 pub struct Prepared {
     plan: LoadPlan,
     channels: Vec<Channel>,
     token: BearerToken,
     motion: Arc<Vec<pb::ImuFrame>>,
-}
-
-pub(super) fn lock<T>(m: &Mutex<T>) -> std::sync::MutexGuard<'_, T> {
-    m.lock().unwrap_or_else(PoisonError::into_inner)
 }
 
 /// Connects and calibrates every stream's patient (not measured).

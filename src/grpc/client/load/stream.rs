@@ -1,14 +1,39 @@
 //! One load stream: its requests at the plan's rate, and the answers it
 //! times.
 
-use super::{Sample, Totals, lock};
 use crate::grpc::client::{GaitClient, requests};
 use crate::grpc::pb::{self, joint_angles_response::Msg as Out};
 use std::collections::VecDeque;
-use std::sync::atomic::Ordering;
-use std::sync::{Arc, Mutex};
+use std::sync::atomic::{AtomicU64, Ordering};
+use std::sync::{Arc, Mutex, PoisonError};
 use std::time::{Duration, Instant};
 use tokio_stream::StreamExt;
+
+/// One answered message: when it was sent (ms from the start) and how
+/// long its answer took (µs).
+#[derive(Clone, Copy, Debug)]
+pub struct Sample {
+    pub sent_ms: u32,
+    pub latency_us: u32,
+}
+
+#[derive(Default)]
+/// What every stream of a run adds to.
+pub(super) struct Totals {
+    pub(super) opens: Mutex<Vec<u32>>,
+    /// Every answered message, added by each stream when it ends.
+    pub(super) samples: Mutex<Vec<Sample>>,
+    pub(super) durable_lag: Mutex<Vec<u32>>,
+    pub(super) frames: AtomicU64,
+    pub(super) errors: AtomicU64,
+    pub(super) rejected: AtomicU64,
+    pub(super) last_batch_us: AtomicU64,
+    pub(super) summary_wait_us: AtomicU64,
+}
+
+pub(super) fn lock<T>(m: &Mutex<T>) -> std::sync::MutexGuard<'_, T> {
+    m.lock().unwrap_or_else(PoisonError::into_inner)
+}
 
 /// One stream's plan and where it reports.
 pub(super) struct OneStream {
