@@ -6,7 +6,7 @@
 # Instruction counts do not drift with the host's speed, so two builds
 # compare on any day; docs/PERFORMANCE.md has the figures.
 #
-#   benches/flood-instructions.sh target/release/gaitq [FRAMES] [RUNS]
+#   benches/flood-instructions.sh target/dist/gaitq [FRAMES] [RUNS]
 set -euo pipefail
 bin="$(realpath "${1:?usage: $0 BINARY [FRAMES] [RUNS]}")"
 frames="${2:-200000}"
