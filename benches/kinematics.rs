@@ -13,7 +13,7 @@ fn main() {
 fn setup(frames: usize) -> (Solver, Vec<SensorFrame>) {
     let sim = simulate(&SimOptions {
         duration_s: 12.0,
-        noise_deg: 0.5,
+        noise_rms_deg: 0.5 * 3f64.sqrt(),
         turn_deg_per_s: 20.0,
         ..SimOptions::default()
     });
@@ -56,7 +56,7 @@ fn batch_1m(bencher: Bencher) {
 fn per_frame_with_heading_correction(bencher: Bencher) {
     let sim = simulate(&SimOptions {
         duration_s: 60.0,
-        noise_deg: 0.5,
+        noise_rms_deg: 0.5 * 3f64.sqrt(),
         mag_drift_deg_per_min: 0.5,
         ..SimOptions::default()
     });

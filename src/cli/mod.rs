@@ -18,6 +18,7 @@ mod serve;
 mod serve_args;
 mod simulate;
 mod validate;
+mod validate_sweep;
 mod validate_walking;
 
 use clap::{Parser, Subcommand};

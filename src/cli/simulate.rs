@@ -24,7 +24,8 @@ pub struct SimulateArgs {
     /// Mount the sensors level and lateral instead of at random rotations.
     #[arg(long)]
     pub aligned_mounts: bool,
-    /// Orientation noise per sensor: standard deviation per axis, degrees.
+    /// Orientation noise per sensor: the RMS angle of each sample's error
+    /// rotation, degrees (per axis: this / √3).
     #[arg(long, default_value_t = 0.0)]
     pub noise_deg: f64,
     /// Heading error of the pelvis sensor's forward axis, degrees.
@@ -48,6 +49,13 @@ pub struct SimulateArgs {
     /// stride behind flexion).
     #[arg(long)]
     pub measured_hip_adduction: bool,
+    /// Gait's ankle curves scaled: dorsiflexion, inversion, internal rotation.
+    #[arg(long, value_parser = three, default_value = "1,1,1")]
+    pub ankle_scale: [f64; 3],
+    /// Gait's ankle curves shifted later in the stride, fractions of it:
+    /// dorsiflexion, inversion, internal rotation.
+    #[arg(long, value_parser = three, default_value = "0,0,0", allow_hyphen_values = true)]
+    pub ankle_shift: [f64; 3],
     /// Each sensor's heading offset, drawn from ±this many degrees (180: any heading, as
     /// with 6-D fusion).
     #[arg(long, default_value_t = 0.0)]
@@ -93,13 +101,17 @@ pub fn simulate(a: SimulateArgs) -> Result<()> {
         rate_hz: a.rate,
         npose_s: a.npose_seconds,
         random_mounts: !a.aligned_mounts,
-        noise_deg: a.noise_deg,
+        noise_rms_deg: a.noise_deg,
         forward_axis_error_deg: a.forward_axis_error_deg,
         heading_deg: a.heading_deg,
         turn_deg_per_s: a.turn_deg_per_s,
         turn_round_every_s: a.turn_round_every,
         lopsided: a.lopsided,
         measured_hip_adduction: a.measured_hip_adduction,
+        ankle: gaitq::sim::AnkleVariant {
+            scale: a.ankle_scale,
+            shift: a.ankle_shift,
+        },
         mag_offset_deg: a.mag_offset_deg,
         mag_offset_fixed: a.mag_offset_fixed,
         mag_drift_deg_per_min: a.mag_drift_deg_per_min,
@@ -130,4 +142,17 @@ fn parse_pair(s: &str) -> Result<(f64, f64), String> {
         return Err(bad());
     }
     Ok((deg, at))
+}
+
+/// Three comma-separated numbers.
+fn three(s: &str) -> Result<[f64; 3], String> {
+    let parts: Vec<f64> = s
+        .split(',')
+        .map(|p| p.trim().parse::<f64>())
+        .collect::<Result<_, _>>()
+        .map_err(|e| format!("`{s}`: {e}"))?;
+    match parts[..] {
+        [a, b, c] if parts.iter().all(|x| x.is_finite()) => Ok([a, b, c]),
+        _ => Err(format!("`{s}`: give three numbers, as in 1,1,1")),
+    }
 }

@@ -39,8 +39,9 @@ pub struct GoniometerArgs {
 
 #[derive(Debug, Args)]
 pub struct SyntheticArgs {
-    /// Orientation noise per sensor: standard deviation per axis, degrees.
-    #[arg(long, default_value_t = 0.5)]
+    /// Orientation noise per sensor: the RMS angle of each sample's error
+    /// rotation, degrees (per axis: this / √3).
+    #[arg(long, default_value_t = 1.0)]
     pub noise_deg: f64,
     /// Heading error of the pelvis sensor's forward axis, degrees.
     #[arg(long, default_value_t = 0.0, allow_hyphen_values = true)]
@@ -124,7 +125,7 @@ fn synthetic_table(a: &SyntheticArgs) -> Result<String> {
     let mut s = String::new();
     let _ = writeln!(
         s,
-        "RMSE (degrees) against the simulator's truth: random mounts, {}° noise per axis, pelvis forward-axis error {}°, random seed {}",
+        "RMSE (degrees) against the simulator's truth: random mounts, {}° RMS noise per sensor, pelvis forward-axis error {}°, random seed {}",
         a.noise_deg, a.forward_axis_error_deg, a.seed
     );
     let motions = [Motion::Gait, Motion::SitToStand, Motion::StepUp];
@@ -138,7 +139,7 @@ fn synthetic_table(a: &SyntheticArgs) -> Result<String> {
         let sim = run_simulation(&SimOptions {
             motion: m,
             duration_s: 22.0,
-            noise_deg: a.noise_deg,
+            noise_rms_deg: a.noise_deg,
             forward_axis_error_deg: a.forward_axis_error_deg,
             turn_deg_per_s: 15.0,
             heading_deg: 170.0,

@@ -5,8 +5,6 @@
 use anyhow::Result;
 use clap::Args;
 use gaitq::analysis::{Window, solve_recording, walking_window};
-use gaitq::kinematics::metrics::rmse;
-use gaitq::kinematics::{AngleKind, Joint};
 use gaitq::kinematics::{CalibrationOptions, LegHeadings};
 use gaitq::model::AngleSeries;
 use gaitq::sim::{Motion, SimOptions, simulate};
@@ -20,6 +18,11 @@ pub struct WalkingArgs {
     /// Random seeds per scenario (mounts, noise, heading errors).
     #[arg(long, default_value_t = 5)]
     pub seeds: u64,
+    /// Instead of the scenarios: the sweep across noise levels (0.5–3° RMS,
+    /// and 0.05° steps from 0.5 to 2°) and ankle motions, against the
+    /// bound an angle's noise sets, the ankles' rows apart.
+    #[arg(long)]
+    pub sweep: bool,
 }
 
 const NPOSE_S: f64 = 2.0;
@@ -33,9 +36,9 @@ struct Scenario {
     headings: LegHeadings,
 }
 
-fn scenarios(noise_per_axis: f64, seeds: u64) -> Vec<Scenario> {
+fn scenarios(noise_rms_deg: f64, seeds: u64) -> Vec<Scenario> {
     let base = SimOptions {
-        noise_deg: noise_per_axis,
+        noise_rms_deg,
         npose_s: NPOSE_S,
         ..SimOptions::default()
     };
@@ -194,28 +197,20 @@ fn scenarios(noise_per_axis: f64, seeds: u64) -> Vec<Scenario> {
 
 /// The worst RMSE over the 18 angles.
 fn worst_rmse(truth: &AngleSeries, got: &AngleSeries) -> Result<f64> {
-    let mut worst: f64 = 0.0;
-    for j in Joint::ALL {
-        for k in AngleKind::ALL {
-            let pick = |s: &AngleSeries| -> Vec<f64> {
-                s.frames
-                    .iter()
-                    .map(|f| f.get(j).map_or(f64::NAN, |a| a[k.index()]))
-                    .collect()
-            };
-            worst = worst.max(rmse(&pick(truth), &pick(got))?);
-        }
-    }
-    Ok(worst)
+    Ok(super::validate_sweep::angle_rmses(truth, got)?
+        .into_iter()
+        .map(|(_, _, r)| r)
+        .fold(0.0, f64::max))
 }
 
 pub fn walking(a: &WalkingArgs) -> Result<()> {
-    // The simulator's noise is per axis; RMS angle = √3 × per axis.
-    let per_axis = a.noise_deg / 3f64.sqrt();
+    if a.sweep {
+        return super::validate_sweep::sweep(a.seeds);
+    }
     let mut s = String::new();
     let _ = writeln!(
         s,
-        "worst RMSE over the 18 angles (degrees) against the simulator's truth: 60 Hz, random mounts, {}° RMS noise per sensor, {} seeds; walking calibration on {NPOSE_S} s N-pose + {WALK_S} s movement",
+        "worst RMSE over the 18 angles (degrees) against the simulator's truth: 60 Hz, random mounts, {}° RMS noise per sensor (the RMS angle of each sample's error rotation), {} seeds; walking calibration on {NPOSE_S} s N-pose + {WALK_S} s movement",
         a.noise_deg, a.seeds
     );
     let _ = writeln!(
@@ -224,7 +219,7 @@ pub fn walking(a: &WalkingArgs) -> Result<()> {
         "scenario", "cases", "static", "walking", "warned", "linked"
     );
     let options = CalibrationOptions::default();
-    for sc in scenarios(per_axis, a.seeds) {
+    for sc in scenarios(a.noise_deg, a.seeds) {
         let (mut fixed, mut walked) = ((f64::INFINITY, 0f64), (f64::INFINITY, 0f64));
         // The cases whose calibration warns that a joint's sensors disagree
         // (the legs' headings trusted), and those that linked the legs

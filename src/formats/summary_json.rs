@@ -57,6 +57,8 @@ pub fn summary(a: &Analysis, source: &str) -> Value {
                 "movement_frames": w.movement_frames,
                 "declared_axis_error_deg": w.declared_axis_error_deg,
                 "legs_linked": w.legs_linked,
+                "sensors_disagree": w.sensors_disagree,
+                "undetermined_joints": Joint::ALL.iter().filter(|j| w.heading.undetermined[j.index()].is_some()).map(|j| j.name()).collect::<Vec<_>>(),
                 "knees": w.knees.iter().map(|k| json!({
                     "side": k.side.name(),
                     "hinge_fit": k.hinge_fit,

@@ -28,6 +28,7 @@ pub mod angles;
 pub mod calibration;
 pub mod gait;
 pub mod heading;
+pub mod joint_offset;
 pub mod mean;
 pub mod metrics;
 pub mod rotation;

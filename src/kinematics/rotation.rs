@@ -14,7 +14,7 @@
 
 use super::Quat;
 use nalgebra::{Quaternion, Vector3};
-use std::f64::consts::{FRAC_1_SQRT_2, FRAC_PI_2, PI};
+use std::f64::consts::{FRAC_1_SQRT_2, FRAC_PI_2, PI, TAU};
 
 /// Why four numbers are not an orientation.
 #[derive(Debug, Clone, Copy, PartialEq, thiserror::Error)]
@@ -284,6 +284,12 @@ pub fn wrap(angle: f64) -> f64 {
     } else {
         angle
     }
+}
+
+/// An angle in (−π, π].
+pub fn wrap_pi(a: f64) -> f64 {
+    let w = (a + PI).rem_euclid(TAU) - PI;
+    if w == -PI { PI } else { w }
 }
 
 #[cfg(test)]

@@ -12,6 +12,7 @@
 //! The solver allocates nothing per frame.
 
 use super::angles::{FrameAngles, SensorFrame, clinical_angles};
+use super::calibration::body_frame;
 use super::heading::{HeadingSettings, HeadingTracker, JointHeading};
 use super::rotation::{Axis, elementary};
 use super::skeleton::{Joint, SEGMENTS};
@@ -30,6 +31,12 @@ impl Solver {
             sensor_to_segment: calibration.sensor_to_segment,
             global_to_level: elementary(Axis::Z, -calibration.heading_rad),
         }
+    }
+
+    /// Every segment's `q_SB` from now on (an ankle's foot turned to the
+    /// offset its stream found, [`HeadingTracker::take_mounts`]).
+    fn set_mounts(&mut self, mounts: [Quat; 7]) {
+        self.sensor_to_segment = mounts;
     }
 
     /// `q_SB` of one segment.
@@ -121,8 +128,11 @@ impl StreamSolver {
         StreamSolver {
             solver: Solver::new(calibration),
             heading: calibration.walking.as_ref().map(|w| {
+                let b0 = body_frame(calibration.heading_rad);
+                let pose = calibration.reference_pose.segment_offsets();
                 HeadingTracker::new(
                     &calibration.sensor_to_segment,
+                    &pose.map(|p| b0 * p),
                     w.heading,
                     HeadingSettings::default(),
                 )
@@ -148,7 +158,13 @@ impl StreamSolver {
     #[inline]
     pub fn corrected(&mut self, t: f64, frame: &SensorFrame) -> SensorFrame {
         match &mut self.heading {
-            Some(h) => h.correct(t, frame),
+            Some(h) => {
+                let corrected = h.correct(t, frame);
+                if let Some(mounts) = h.take_mounts() {
+                    self.solver.set_mounts(mounts);
+                }
+                corrected
+            }
             None => *frame,
         }
     }
@@ -158,7 +174,13 @@ impl StreamSolver {
     #[inline]
     pub fn solve(&mut self, t: f64, frame: &SensorFrame) -> ([Option<Quat>; 7], FrameAngles) {
         match &mut self.heading {
-            Some(h) => self.solver.solve(&h.correct(t, frame)),
+            Some(h) => {
+                let corrected = h.correct(t, frame);
+                if let Some(mounts) = h.take_mounts() {
+                    self.solver.set_mounts(mounts);
+                }
+                self.solver.solve(&corrected)
+            }
             // No copy of the frame on the N-pose path.
             None => self.solver.solve(frame),
         }

@@ -11,7 +11,7 @@ pub mod goniometer;
 pub mod motion;
 mod rng;
 
-pub use motion::{Motion, Pose};
+pub use motion::{AnkleVariant, Motion, Pose};
 pub use rng::Rng;
 
 use crate::kinematics::angles::joint_rotation;
@@ -33,8 +33,10 @@ pub struct SimOptions {
     pub npose_s: f64,
     /// Random sensor mounts (any rotation); otherwise lateral, level mounts.
     pub random_mounts: bool,
-    /// Orientation noise, standard deviation per axis, degrees.
-    pub noise_deg: f64,
+    /// Orientation noise: the RMS angle of each sample's error rotation,
+    /// degrees (a random rotation with `noise_rms_deg / √3` standard
+    /// deviation per axis).
+    pub noise_rms_deg: f64,
     /// How far (about the vertical) the pelvis sensor's `+z` misses the
     /// subject's forward direction, degrees: the seed's known weakness.
     pub forward_axis_error_deg: f64,
@@ -51,6 +53,8 @@ pub struct SimOptions {
     /// Hip adduction that partly follows flexion, as in measured gait
     /// ([`motion::Variant::measured_hip_adduction`]).
     pub measured_hip_adduction: bool,
+    /// How gait's ankles move ([`AnkleVariant`]).
+    pub ankle: AnkleVariant,
     /// What each sensor's fusion believes north to be: its heading offset
     /// is drawn uniformly from ±this many degrees (180: any heading).
     pub mag_offset_deg: f64,
@@ -78,13 +82,14 @@ impl Default for SimOptions {
             rate_hz: 60.0,
             npose_s: 2.0,
             random_mounts: true,
-            noise_deg: 0.0,
+            noise_rms_deg: 0.0,
             forward_axis_error_deg: 0.0,
             heading_deg: 30.0,
             turn_deg_per_s: 0.0,
             turn_round_every_s: 0.0,
             lopsided: false,
             measured_hip_adduction: false,
+            ankle: AnkleVariant::default(),
             mag_offset_deg: 0.0,
             mag_offset_fixed: false,
             mag_drift_deg_per_min: 0.0,
@@ -149,7 +154,7 @@ pub fn simulate(opt: &SimOptions) -> Simulation {
     let drifts =
         SEGMENTS.map(|_| mag.uniform(-1.0, 1.0) * opt.mag_drift_deg_per_min.to_radians() / 60.0);
     let n = (opt.duration_s * opt.rate_hz).round().max(1.0) as usize;
-    let sigma = opt.noise_deg.to_radians();
+    let sigma = opt.noise_rms_deg.to_radians() / 3f64.sqrt();
     let mut recording = Recording::default();
     let mut truth = AngleSeries::default();
     for i in 0..n {
@@ -169,6 +174,7 @@ pub fn simulate(opt: &SimOptions) -> Simulation {
             motion::Variant {
                 lopsided: opt.lopsided,
                 measured_hip_adduction: opt.measured_hip_adduction,
+                ankle: opt.ankle,
             },
         );
         pose.scale(still_weight);

@@ -51,7 +51,7 @@ impl Motion {
         let w = smoothstep(since);
         let phase = (since / self.period_s()).fract();
         let mut pose = match self {
-            Motion::Gait => gait(phase, variant.measured_hip_adduction),
+            Motion::Gait => gait(phase, &variant),
             Motion::SitToStand => sit_to_stand(phase),
             Motion::StepUp => step_up(phase),
         };
@@ -84,7 +84,7 @@ impl FromStr for Motion {
 }
 
 /// How the secondary motions differ from the plain curves.
-#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
 pub struct Variant {
     /// One-sided secondary motions with a non-zero mean on the right leg
     /// (a steady 8° internal hip rotation, 3° knee adduction, −5° knee
@@ -96,6 +96,25 @@ pub struct Variant {
     /// gait, where adduction partly follows flexion; otherwise adduction is
     /// a quarter stride behind flexion and does not follow it at all.
     pub measured_hip_adduction: bool,
+    /// How gait's ankles move.
+    pub ankle: AnkleVariant,
+}
+
+/// Gait's ankle curves (dorsiflexion, inversion, internal rotation), each
+/// scaled and shifted later in the stride by a fraction of it.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct AnkleVariant {
+    pub scale: [f64; 3],
+    pub shift: [f64; 3],
+}
+
+impl Default for AnkleVariant {
+    fn default() -> Self {
+        AnkleVariant {
+            scale: [1.0; 3],
+            shift: [0.0; 3],
+        }
+    }
 }
 
 /// The body's pose: the pelvis relative to the upright, forward-facing
@@ -152,10 +171,10 @@ const LA: usize = 4;
 const RA: usize = 5;
 
 /// One leg's hip, knee and ankle over a stride; phase 0 is initial contact.
-fn gait_leg(p: f64, measured_hip_adduction: bool) -> [[f64; 3]; 3] {
+fn gait_leg(p: f64, variant: &Variant) -> [[f64; 3]; 3] {
     let c = (TAU * p).cos();
     let s = (TAU * p).sin();
-    let adduction = if measured_hip_adduction {
+    let adduction = if variant.measured_hip_adduction {
         5.0 * (TAU * (p + 0.1)).sin()
     } else {
         5.0 * s
@@ -166,17 +185,19 @@ fn gait_leg(p: f64, measured_hip_adduction: bool) -> [[f64; 3]; 3] {
         2.0 * s,
         5.0 * (TAU * p - 0.5).sin(),
     ];
+    let AnkleVariant { scale, shift } = variant.ankle;
+    let at = |k: usize| (p + shift[k]).rem_euclid(1.0);
     let ankle = [
-        8.0 * bump(p, 0.45, 0.12) - 18.0 * bump(p, 0.63, 0.05),
-        4.0 * (TAU * p + 0.3).sin(),
-        3.0 * (TAU * p - 1.0).sin(),
+        scale[0] * (8.0 * bump(at(0), 0.45, 0.12) - 18.0 * bump(at(0), 0.63, 0.05)),
+        scale[1] * 4.0 * (TAU * at(1) + 0.3).sin(),
+        scale[2] * 3.0 * (TAU * at(2) - 1.0).sin(),
     ];
     [hip, knee, ankle]
 }
 
-fn gait(phase: f64, measured_hip_adduction: bool) -> Pose {
-    let right = gait_leg(phase, measured_hip_adduction);
-    let left = gait_leg((phase + 0.5).fract(), measured_hip_adduction);
+fn gait(phase: f64, variant: &Variant) -> Pose {
+    let right = gait_leg(phase, variant);
+    let left = gait_leg((phase + 0.5).fract(), variant);
     Pose {
         pelvis: [
             2.0 * (2.0 * TAU * phase).sin(),
@@ -221,6 +242,13 @@ fn step_up(phase: f64) -> Pose {
 mod tests {
     use super::*;
 
+    fn hips(measured_hip_adduction: bool) -> Variant {
+        Variant {
+            measured_hip_adduction,
+            ..Variant::default()
+        }
+    }
+
     #[test]
     fn npose_is_zero_and_motion_is_smooth() {
         for m in Motion::ALL {
@@ -247,7 +275,7 @@ mod tests {
     fn measured_hip_adduction_follows_flexion() {
         let correlation = |measured: bool| {
             let hip: Vec<[f64; 3]> = (0..1000)
-                .map(|i| gait(i as f64 / 1000.0, measured).joints[RH])
+                .map(|i| gait(i as f64 / 1000.0, &hips(measured)).joints[RH])
                 .collect();
             let mean = |k: usize| hip.iter().map(|h| h[k]).sum::<f64>() / 1000.0;
             let (mf, ma) = (mean(0), mean(1));
@@ -266,19 +294,19 @@ mod tests {
         let c = correlation(true);
         assert!((c - (0.1 * TAU).sin()).abs() < 1e-9, "{c}");
         // Peak adduction in loading response, peak abduction in initial swing.
-        let at = |p: f64| gait(p, true).joints[RH][1];
+        let at = |p: f64| gait(p, &hips(true)).joints[RH][1];
         assert!((at(0.15) - 5.0).abs() < 1e-9 && (at(0.65) + 5.0).abs() < 1e-9);
     }
 
     #[test]
     fn gait_has_clinical_ranges() {
         let knee: Vec<f64> = (0..1000)
-            .map(|i| gait(i as f64 / 1000.0, false).joints[RK][0])
+            .map(|i| gait(i as f64 / 1000.0, &hips(false)).joints[RK][0])
             .collect();
         let max = knee.iter().cloned().fold(f64::MIN, f64::max);
         assert!((55.0..70.0).contains(&max), "{max}");
         let hip: Vec<f64> = (0..1000)
-            .map(|i| gait(i as f64 / 1000.0, false).joints[RH][0])
+            .map(|i| gait(i as f64 / 1000.0, &hips(false)).joints[RH][0])
             .collect();
         let range = hip.iter().cloned().fold(f64::MIN, f64::max)
             - hip.iter().cloned().fold(f64::MAX, f64::min);

@@ -3,7 +3,8 @@
 
 use crate::kinematics::calibration::{ReferencePose, SensorQuality};
 use crate::kinematics::gait::{SessionFigures, SideEvents, SideFigures};
-use crate::kinematics::heading::{HeadingModel, HeadingState, JointHeading};
+use crate::kinematics::heading::{HeadingModel, HeadingState, JointHeading, Undetermined};
+use crate::kinematics::joint_offset::OffsetPriors;
 use crate::kinematics::stats::AngleStats;
 use crate::kinematics::{
     Calibration, CalibrationMethod, ForwardAxis, KneeFit, Quat, SEGMENTS, Side, WalkingFit,
@@ -56,9 +57,24 @@ struct WalkingBody {
     /// trusted, the default then.
     #[serde(default)]
     legs_linked: bool,
+    /// Absent in calibrations stored before it was recorded: read from
+    /// their warnings.
+    #[serde(default)]
+    sensors_disagree: Option<bool>,
     sensor_heading_rad: [f64; 7],
     /// Per joint: the mean (w sin d, w cos d) of the calibration's movement.
     anchor: [(f64, f64); 6],
+    /// Per joint: absent (before it was recorded) or null where the
+    /// movement determined its heading offset.
+    #[serde(default)]
+    undetermined: Vec<Option<UndeterminedBody>>,
+}
+
+/// A joint the calibration left undetermined; for an ankle, its sensors'
+/// up directions at the N-pose and noise variances (rad² per axis).
+#[derive(Serialize, Deserialize)]
+struct UndeterminedBody {
+    priors: Option<([[f64; 3]; 2], [f64; 2])>,
 }
 
 impl WalkingBody {
@@ -77,12 +93,27 @@ impl WalkingBody {
             movement_frames: w.movement_frames,
             declared_axis_error_deg: w.declared_axis_error_deg,
             legs_linked: w.legs_linked,
+            sensors_disagree: Some(w.sensors_disagree),
             sensor_heading_rad: w.heading.sensor_heading_rad,
             anchor: w.heading.anchor,
+            undetermined: w
+                .heading
+                .undetermined
+                .iter()
+                .map(|u| {
+                    u.map(|u| UndeterminedBody {
+                        priors: u
+                            .priors
+                            .map(|p| (p.npose_up.map(|v| [v.x, v.y, v.z]), p.noise)),
+                    })
+                })
+                .collect(),
         }
     }
 
-    fn into_domain(self) -> WalkingFit {
+    /// `warnings`: the calibration's, for a body stored before
+    /// `sensors_disagree` was.
+    fn into_domain(self, warnings: &[String]) -> WalkingFit {
         let [l, r] = self.knees;
         let knee = |side, (hinge_fit, excitation, cycles, heading_agreement_deg, used)| KneeFit {
             side,
@@ -98,9 +129,23 @@ impl WalkingBody {
             movement_frames: self.movement_frames,
             declared_axis_error_deg: self.declared_axis_error_deg,
             legs_linked: self.legs_linked,
+            sensors_disagree: self.sensors_disagree.unwrap_or_else(|| {
+                warnings
+                    .iter()
+                    .any(|w| w.contains("sensors' headings disagree"))
+            }),
             heading: HeadingModel {
                 sensor_heading_rad: self.sensor_heading_rad,
                 anchor: self.anchor,
+                undetermined: std::array::from_fn(|i| {
+                    let u = self.undetermined.get(i)?.as_ref()?;
+                    Some(Undetermined {
+                        priors: u.priors.map(|(up, noise)| OffsetPriors {
+                            npose_up: up.map(Vector3::from),
+                            noise,
+                        }),
+                    })
+                }),
             },
         }
     }
@@ -152,8 +197,8 @@ impl CalibrationBody {
                 sensor_to_segment: q_sb,
                 quality,
                 window_frames: self.window_frames,
+                walking: self.walking.map(|w| w.into_domain(&self.warnings)),
                 warnings: self.warnings,
-                walking: self.walking.map(WalkingBody::into_domain),
             },
             self.stillness_limit_deg,
             self.frames_rejected,

@@ -21,7 +21,7 @@ fn sample() -> Recording {
     simulate(&SimOptions {
         duration_s: 3.0,
         rate_hz: 100.0,
-        noise_deg: 0.3,
+        noise_rms_deg: 0.3 * 3f64.sqrt(),
         ..SimOptions::default()
     })
     .recording

@@ -60,7 +60,7 @@ fn events_within_one_frame_and_cadence_within_one_percent() {
     let sim = simulate(&SimOptions {
         duration_s: duration,
         rate_hz: rate,
-        noise_deg: 0.2,
+        noise_rms_deg: 0.2 * 3f64.sqrt(),
         seed: 3,
         ..SimOptions::default()
     });
@@ -152,7 +152,7 @@ fn sit_to_stand_and_step_up_repetitions_are_counted() {
         let sim = simulate(&SimOptions {
             motion,
             duration_s: duration,
-            noise_deg: 0.5,
+            noise_rms_deg: 0.5 * 3f64.sqrt(),
             ..SimOptions::default()
         });
         let angles = solve(&sim.recording);

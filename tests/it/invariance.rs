@@ -122,7 +122,7 @@ fn a_mirrored_motion_gives_the_same_angles_on_the_other_side() {
 #[test]
 fn quaternion_sign_flips_change_nothing() {
     let s = sim(SimOptions {
-        noise_deg: 0.5,
+        noise_rms_deg: 0.5 * 3f64.sqrt(),
         ..SimOptions::default()
     });
     let mut rng = Rng::new(99);

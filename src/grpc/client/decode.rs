@@ -4,7 +4,7 @@ use super::views::{AngleRange, CalibrationInfo, GaitInfo, SessionInfo, SideGaitI
 use crate::grpc::api::convert;
 use crate::grpc::pb;
 use crate::kinematics::gait::SideEvents;
-use crate::kinematics::heading::HeadingModel;
+use crate::kinematics::heading::{HeadingModel, Undetermined};
 use crate::kinematics::{FrameAngles, KneeFit, Side, WalkingFit};
 use crate::model::AngleSeries;
 
@@ -98,6 +98,7 @@ fn walking_fit(w: &pb::WalkingFit) -> WalkingFit {
         movement_frames: w.movement_frames as usize,
         declared_axis_error_deg: w.declared_axis_error_deg,
         legs_linked: w.legs_linked,
+        sensors_disagree: w.sensors_disagree,
         heading: HeadingModel {
             sensor_heading_rad: std::array::from_fn(|i| {
                 w.sensor_heading_deg
@@ -106,8 +107,14 @@ fn walking_fit(w: &pb::WalkingFit) -> WalkingFit {
                     .unwrap_or(0.0)
                     .to_radians()
             }),
-            // The anchors stay on the server.
+            // The anchors and the undetermined ankles' priors stay on the
+            // server.
             anchor: [(0.0, 1.0); 6],
+            undetermined: std::array::from_fn(|i| {
+                let j = w.joints.get(i)?;
+                (j.state == pb::HeadingState::Undetermined as i32)
+                    .then_some(Undetermined { priors: None })
+            }),
         },
     }
 }

@@ -168,6 +168,7 @@ impl ServiceError {
                 "start.pelvis_forward_axis",
                 message,
             ),
+            CalibrationError::TooMuchMovement { .. } => Self::invalid("frames", message),
             CalibrationError::InvalidOption { field, reason } => {
                 Self::invalid(format!("start.{field}"), reason)
             }

@@ -6,7 +6,8 @@
 use super::n_pose::StillWindow;
 use crate::kinematics::Quat;
 use crate::kinematics::angles::SensorFrame;
-use crate::kinematics::heading::{constraint, wrap_pi};
+use crate::kinematics::heading::wrap_pi;
+use crate::kinematics::joint_offset::{Offset, OffsetPriors, OffsetStats, Unobserved};
 use crate::kinematics::rotation::{Axis, elementary, factor_zxy};
 use crate::kinematics::skeleton::{Segment, Side};
 use nalgebra::{Matrix3, Vector3};
@@ -63,57 +64,26 @@ fn pairs(
 
 /// The heading offset `δ` that brings the child sensor's global frame into
 /// the parent's (`q_z(δ) ⊗ q_GS,child`): the `δ` whose
-/// `S(δ) = Σ R_pᵀ q_z(δ) R_c = S0 + sin δ·S1 + (1 − cos δ)·S2` has the
-/// largest top singular value (the joint is most nearly one hinge), by a
-/// 1° grid and a golden-section search. `None` when the movement does not
-/// show it: the fit must fall by [`MIN_HEADING_CURVATURE`] 20° either side
-/// (planar movement such as sit-to-stands, all about one horizontal axis,
-/// leaves the offset unobservable), or the two never appear together.
+/// `S(δ) = Σ R_pᵀ q_z(δ) R_c` has the largest top singular value (the
+/// joint is most nearly one hinge, [`OffsetStats::best_hinge`]). `None`
+/// when the movement does not show it: the fit must fall by
+/// [`MIN_HEADING_CURVATURE`] 20° either side (planar movement such as
+/// sit-to-stands, all about one horizontal axis, leaves the offset
+/// unobservable), or the two never appear together.
 pub(super) fn heading_offset(
     movement: &[SensorFrame],
     parent: Segment,
     child: Segment,
 ) -> Option<f64> {
-    let k = Matrix3::new(0.0, -1.0, 0.0, 1.0, 0.0, 0.0, 0.0, 0.0, 0.0);
-    let k2 = k * k;
-    let (mut s0, mut s1, mut s2) = (Matrix3::zeros(), Matrix3::zeros(), Matrix3::zeros());
-    let mut n = 0;
+    let mut stats = OffsetStats::default();
     for (qp, qc) in pairs(movement, parent, child) {
-        let rp = qp.to_rotation_matrix().matrix().transpose();
-        let rc = *qc.to_rotation_matrix().matrix();
-        s0 += rp * rc;
-        s1 += rp * k * rc;
-        s2 += rp * k2 * rc;
-        n += 1;
+        stats.add(&qp, &qc);
     }
-    if n == 0 {
-        return None;
-    }
-    let fit = |d: f64| {
-        (s0 + d.sin() * s1 + (1.0 - d.cos()) * s2)
-            .singular_values()
-            .max()
-            / n as f64
-    };
-    let best = (0..360)
-        .map(|i| (i as f64).to_radians() - PI)
-        .max_by(|a, b| fit(*a).total_cmp(&fit(*b)))
-        .unwrap_or(0.0);
-    // Golden section on [best − 1°, best + 1°].
-    let g = (5f64.sqrt() - 1.0) / 2.0;
-    let (mut lo, mut hi) = (best - 1f64.to_radians(), best + 1f64.to_radians());
-    for _ in 0..40 {
-        let (a, b) = (hi - g * (hi - lo), lo + g * (hi - lo));
-        if fit(a) > fit(b) {
-            hi = b;
-        } else {
-            lo = a;
-        }
-    }
-    let delta = 0.5 * (lo + hi);
+    let delta = stats.best_hinge()?;
     let side = 20f64.to_radians();
-    let curvature = fit(delta) - 0.5 * (fit(delta - side) + fit(delta + side));
-    (curvature >= MIN_HEADING_CURVATURE).then(|| wrap_pi(delta))
+    let curvature = stats.hinge_fit(delta)
+        - 0.5 * (stats.hinge_fit(delta - side) + stats.hinge_fit(delta + side));
+    (curvature >= MIN_HEADING_CURVATURE).then_some(delta)
 }
 
 /// A leg's heading offset to the pelvis sensor's global frame: the turn
@@ -266,98 +236,56 @@ pub(super) fn knee_fit(
     (fit, [a_t, a_s])
 }
 
-/// How far (RMS, radians) a segment's up direction must swing over the
-/// movement for its gravity-only axis to be found.
-const MIN_TILT_SPREAD: f64 = 5.0 * PI / 180.0;
+/// Stretches the calibration's movement is cut into for the jackknife of
+/// [`OffsetStats::gravity`].
+const STRETCHES: usize = 10;
 
-/// A joint's heading offset: the heading `δ` that brings the child
-/// sensor's global frame into the parent's (`q_z(δ) ⊗ q_GS,child`), from
-/// one axis seen from both sides (`parent_axis`, `child_axis` in the
-/// sensors' coordinates) by the closed-form 1-D estimate
-/// `atan2(Σ w sin d, Σ w cos d)` over the movement. `None` when the axes
-/// are never horizontal enough to compare.
-fn axis_offset(
+/// The sums of a joint's movement in [`STRETCHES`] stretches of equal
+/// length.
+pub(super) fn stretches(
     movement: &[SensorFrame],
     parent: Segment,
-    parent_axis: &Vector3<f64>,
     child: Segment,
-    child_axis: &Vector3<f64>,
-) -> Option<f64> {
-    let (mut s, mut c, mut n) = (0.0, 0.0, 0usize);
-    for (qp, qc) in pairs(movement, parent, child) {
-        let (ws, wc) = constraint(&qp, parent_axis, &qc, child_axis);
-        s += ws;
-        c += wc;
-        n += 1;
+) -> Vec<OffsetStats> {
+    let mut out = vec![OffsetStats::default(); STRETCHES];
+    let len = movement.len().div_ceil(STRETCHES).max(1);
+    for (i, f) in movement.iter().enumerate() {
+        if let (Some(qp), Some(qc)) = (
+            f.orientations[parent.index()],
+            f.orientations[child.index()],
+        ) {
+            out[i / len].add(&qp, &qc);
+        }
     }
-    (n > 0 && s.hypot(c) / (n as f64) > 0.5).then(|| s.atan2(c))
+    out
 }
 
-/// A joint's heading offset from its gravity-only hinge axes: the pair
-/// `(j_p, j_c)` that best keeps `u_p·j_p = u_c·j_c` (`u` the up direction in
-/// each sensor, which no heading error touches) over the movement, then
-/// the heading that makes the two axes agree in G over the movement
-/// ([`axis_offset`]; at one instant, the N-pose say, the secondary
-/// motions of a joint that is not quite a hinge turn them apart by
-/// degrees). `None` when the pair is not well determined (neither the
-/// smallest eigenvalue alone nor the smallest two clearly below the rest)
-/// or the axes are never horizontal enough.
-pub(super) fn gravity_offset(
+/// What [`OffsetStats::gravity`] needs of the N-pose besides the
+/// movement: the two sensors' up directions there and their noise.
+pub(super) fn gravity_priors(
     window: &StillWindow,
-    movement: &[SensorFrame],
     parent: Segment,
     child: Segment,
-) -> Option<f64> {
-    use nalgebra::{Matrix6, SymmetricEigen, Vector6};
-    let mut m = Matrix6::<f64>::zeros();
-    // Each segment must tilt: a segment whose up direction stays put (a
-    // foot flat on the floor through sit-to-stands) leaves its axis free.
-    let (mut sum_p, mut sum_c, mut n) = (Vector3::zeros(), Vector3::zeros(), 0usize);
-    for (qp, qc) in pairs(movement, parent, child) {
-        let (up, uc) = (qp.inverse() * Vector3::z(), qc.inverse() * Vector3::z());
-        let v = Vector6::new(up.x, up.y, up.z, -uc.x, -uc.y, -uc.z);
-        m += v * v.transpose();
-        sum_p += up;
-        sum_c += uc;
-        n += 1;
+) -> OffsetPriors {
+    OffsetPriors {
+        npose_up: [parent, child].map(|s| window.means[s.index()].inverse() * Vector3::z()),
+        // The N-pose's jitter is the RMS angle of the noise: per axis, a
+        // third of its square.
+        noise: [parent, child]
+            .map(|s| window.quality[s.index()].jitter_deg.to_radians().powi(2) / 3.0),
     }
-    // |mean of unit vectors| = 1 − (spread²)/2 for small spreads.
-    let tilted = |sum: Vector3<f64>| n > 0 && sum.norm() / (n as f64) < MIN_TILT_SPREAD.cos();
-    if !(tilted(sum_p) && tilted(sum_c)) {
-        return None;
-    }
-    let e = SymmetricEigen::new(m);
-    let mut order = [0usize, 1, 2, 3, 4, 5];
-    order.sort_by(|&a, &b| e.eigenvalues[a].total_cmp(&e.eigenvalues[b]));
-    // Two near solutions: the hinge axis, and both segments' long axes
-    // (up in a near-upright pose keeps u·j near 1 on both sides). Of their
-    // span, take the pair most horizontal at the N-pose, as a knee's or an
-    // ankle's axis is.
-    let l = order.map(|i| e.eigenvalues[i].max(1e-12));
-    // The hinge alone near zero, or with the long axes' pair, and clear of
-    // the rest.
-    if !(l[1] >= 10.0 * l[0] || l[2] >= 10.0 * l[1]) {
-        return None;
-    }
-    let basis = [order[0], order[1]].map(|i| e.eigenvectors.column(i).into_owned());
-    let (np, nc) = (
-        window.means[parent.index()].inverse() * Vector3::z(),
-        window.means[child.index()].inverse() * Vector3::z(),
-    );
-    let vertical = |x: &Vector6<f64>| {
-        nalgebra::Vector2::new(
-            np.dot(&Vector3::new(x[0], x[1], x[2])),
-            nc.dot(&Vector3::new(x[3], x[4], x[5])),
-        )
-    };
-    let a = nalgebra::Matrix2::from_columns(&[vertical(&basis[0]), vertical(&basis[1])]);
-    let small = SymmetricEigen::new(a.transpose() * a);
-    let c = small
-        .eigenvectors
-        .column(small.eigenvalues.imin())
-        .into_owned();
-    let x = basis[0] * c[0] + basis[1] * c[1];
-    let jp = Vector3::new(x[0], x[1], x[2]).try_normalize(1e-9)?;
-    let jc = Vector3::new(x[3], x[4], x[5]).try_normalize(1e-9)?;
-    axis_offset(movement, parent, &jp, child, &jc)
+}
+
+/// An ankle's heading offset from its gravity-only hinge axes
+/// ([`OffsetStats::gravity`]), or why the movement does not determine it.
+pub(super) fn ankle_offset(
+    window: &StillWindow,
+    movement: &[SensorFrame],
+    shank: Segment,
+    foot: Segment,
+) -> Result<Offset, Unobserved> {
+    OffsetStats::gravity(
+        &stretches(movement, shank, foot),
+        &gravity_priors(window, shank, foot),
+    )
 }

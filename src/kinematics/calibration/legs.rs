@@ -5,13 +5,13 @@
 
 use super::CalibrationError;
 use super::body_frame;
-use super::hinge::{KneeFit, gravity_offset, heading_offset, hip_offset, knee_fit, leg};
+use super::hinge::{KneeFit, ankle_offset, heading_offset, hip_offset, knee_fit, leg};
 use super::n_pose::StillWindow;
 use crate::kinematics::Quat;
 use crate::kinematics::angles::SensorFrame;
 use crate::kinematics::heading::wrap_pi;
 use crate::kinematics::rotation::{Axis, elementary};
-use crate::kinematics::skeleton::{Segment, Side};
+use crate::kinematics::skeleton::{Joint, JointKind, Segment, Side};
 use nalgebra::Vector3;
 
 /// A knee's or ankle's two sensors whose headings disagree by more than
@@ -19,9 +19,8 @@ use nalgebra::Vector3;
 /// offsets within 0.7° in the simulator and 2.8° on the Xsens trial.
 const WARN_DISAGREEMENT_DEG: f64 = 5.0;
 
-/// The words by which that warning is recognised
-/// ([`super::Calibration::warns_sensors_disagree`]).
-pub(super) const SENSORS_DISAGREE: &str = "sensors' headings disagree";
+/// The words of that warning.
+const SENSORS_DISAGREE: &str = "sensors' headings disagree";
 
 /// [`LegHeadings::Auto`](super::LegHeadings::Auto) links the legs through the hips when a knee's or
 /// ankle's two sensors disagree by more than this (degrees): magnetometers
@@ -37,6 +36,13 @@ pub(super) struct MovementFit {
     pub warnings: Vec<String>,
     /// Whether the legs were linked to the pelvis through the hips.
     pub linked: bool,
+    /// Whether a knee's or ankle's two sensors disagree by more than
+    /// [`WARN_DISAGREEMENT_DEG`] while the legs' headings are trusted
+    /// (a warning says so).
+    pub sensors_disagree: bool,
+    /// The knees and ankles whose heading offset the movement did not
+    /// determine ([`Joint::ALL`] order).
+    pub undetermined: [bool; 6],
 }
 
 /// [`LegHeadings::Auto`](super::LegHeadings::Auto) links the legs when a knee's or ankle's two
@@ -138,14 +144,21 @@ pub(super) struct LegsFit {
     /// The used knees' axes summed in their own frames: the body's right
     /// where the sensors' headings agree, the guess for the pelvis otherwise.
     own: Vector3<f64>,
-    /// Each knee's and ankle's offset between its two sensors (degrees).
+    /// Each knee's and ankle's offset between its two sensors (degrees),
+    /// where the movement determined it.
     offsets_deg: Vec<(Side, &'static str, f64)>,
+    /// The knees and ankles whose offset it did not ([`Joint::ALL`] order).
+    undetermined: [bool; 6],
 }
 
 /// Each knee's heading offset (thigh to shank sensor) and hinge axes come
 /// from the movement, the ankle's offset from its gravity-only axes
-/// ([`gravity_offset`]). Movement about one axis only (sit-to-stands)
-/// shows none of the offsets: the sensors' headings are then trusted.
+/// ([`ankle_offset`]). Movement about one axis only (sit-to-stands)
+/// shows none of the offsets: the sensors' headings are then trusted. A
+/// knee or ankle whose offset the movement does not determine keeps its
+/// sensors' headings, is named in a warning and marked undetermined (its
+/// stream rates it so until the heading tracker finds it), never given an
+/// offset of 0 in silence.
 pub(super) fn fit_legs(
     window: &StillWindow,
     movement: &[SensorFrame],
@@ -154,25 +167,41 @@ pub(super) fn fit_legs(
     let mut warnings = Vec::new();
     let mut legs = Vec::new();
     let mut offsets_deg = Vec::new();
+    let mut undetermined = [false; 6];
     let knees = [Side::Left, Side::Right].map(|side| {
         let [thigh, shank, foot] = leg(side);
         let observed = heading_offset(movement, thigh, shank);
+        let (knee_joint, ankle_joint) = (
+            Joint::new(side, JointKind::Knee),
+            Joint::new(side, JointKind::Ankle),
+        );
         if observed.is_none() {
             warnings.push((false, format!(
-                "the movement does not show the {} leg's heading offsets (walk, rather than only sit and stand, to correct them): its sensors' headings are trusted at calibration",
+                "the movement does not show the {} leg's heading offsets (walk, rather than only sit and stand, to correct them): the {knee_joint} and {ankle_joint} are UNDETERMINED, their sensors' headings trusted",
                 side.name()
             )));
+            undetermined[knee_joint.index()] = true;
+            undetermined[ankle_joint.index()] = true;
         }
         let knee = observed.unwrap_or(0.0);
         let (fit, axes) = knee_fit(window, movement, side, knee);
-        // The ankle's offset from its gravity-only axes, where the movement
-        // shows the knee's (planar movement shows neither).
-        let ankle = observed
-            .and_then(|_| gravity_offset(window, movement, shank, foot))
-            .unwrap_or(0.0);
+        // The ankle's offset, where the movement shows the knee's (planar
+        // movement shows neither).
+        let ankle = match observed.map(|_| ankle_offset(window, movement, shank, foot)) {
+            Some(Ok(found)) => Some(found.delta),
+            Some(Err(why)) => {
+                warnings.push((false, format!(
+                    "the {ankle_joint}'s heading offset is UNDETERMINED: the movement does not show it ({why}); its foot sensor's heading is taken as the shank's until the stream's heading tracker finds it, and its angles are rated so"
+                )));
+                undetermined[ankle_joint.index()] = true;
+                None
+            }
+            None => None,
+        };
         sensor_heading[shank.index()] = knee;
-        sensor_heading[foot.index()] = knee + ankle;
-        for (joint, off) in [("knee", knee), ("ankle", ankle)] {
+        sensor_heading[foot.index()] = knee + ankle.unwrap_or(0.0);
+        for (joint, off) in [("knee", observed), ("ankle", ankle)] {
+            let Some(off) = off else { continue };
             let off = wrap_pi(off).to_degrees();
             offsets_deg.push((side, joint, off));
             if off.abs() > WARN_DISAGREEMENT_DEG {
@@ -206,6 +235,7 @@ pub(super) fn fit_legs(
         warnings,
         own,
         offsets_deg,
+        undetermined,
     })
 }
 
@@ -228,8 +258,12 @@ pub(super) fn link_legs(
         legs,
         warnings,
         own,
+        undetermined,
         ..
     } = fit;
+    // The warnings that hold only if the legs are trusted are those that
+    // their sensors disagree.
+    let sensors_disagree = declared.is_none() && warnings.iter().any(|w| w.0);
     let mut warnings: Vec<String> = warnings
         .into_iter()
         .filter(|(trusted_only, _)| declared.is_none() || !trusted_only)
@@ -266,6 +300,8 @@ pub(super) fn link_legs(
         sensor_heading,
         warnings,
         linked: declared.is_some(),
+        sensors_disagree,
+        undetermined,
     }
 }
 

@@ -6,6 +6,7 @@ pub(crate) mod hinge;
 mod legs;
 mod n_pose;
 pub mod walking;
+pub mod window;
 
 pub use walking::{KneeFit, WalkingFit};
 
@@ -303,6 +304,11 @@ pub enum CalibrationError {
         walking::CYCLE_FLEXION_DEG
     )]
     NotEnoughMovement { cycles: usize, excitation: f64 },
+    #[error(
+        "{seconds:.1} s of movement after the N-pose: send at most {} s",
+        window::MAX_MOVEMENT_S
+    )]
+    TooMuchMovement { seconds: f64 },
     #[error("{field}: {reason}")]
     InvalidOption { field: &'static str, reason: String },
 }

@@ -18,13 +18,14 @@ pub use super::hinge::{
     CYCLE_FLEXION_DEG, KneeFit, MIN_CYCLES, MIN_EXCITATION, MIN_HEADING_CURVATURE,
 };
 
-use super::legs::{MovementFit, SENSORS_DISAGREE, auto_legs, fit_legs, link_legs};
+use super::hinge::gravity_priors;
+use super::legs::{MovementFit, auto_legs, fit_legs, link_legs};
 use super::n_pose::{calibration, declared_heading, n_pose, still_means};
 use super::{Calibration, CalibrationError, CalibrationMethod, CalibrationOptions, LegHeadings};
 use crate::kinematics::angles::SensorFrame;
-use crate::kinematics::heading::{HeadingModel, HeadingSettings, anchors, wrap_pi};
+use crate::kinematics::heading::{HeadingModel, HeadingSettings, Undetermined, anchors, wrap_pi};
 use crate::kinematics::rotation::{Axis, elementary, wrap};
-use crate::kinematics::skeleton::{Joint, SEGMENTS};
+use crate::kinematics::skeleton::{Joint, JointKind, SEGMENTS};
 
 /// A declared pelvis axis further off than this is worth a warning.
 const WARN_DECLARED_OFF_DEG: f64 = 10.0;
@@ -44,6 +45,9 @@ pub struct WalkingFit {
     /// Whether the legs' headings were linked to the pelvis sensor's
     /// through the hips ([`LegHeadings`]) rather than trusted.
     pub legs_linked: bool,
+    /// Whether a knee's or ankle's two sensors disagree by more than 5°
+    /// while the legs' headings are trusted (a warning says so).
+    pub sensors_disagree: bool,
     /// Every sensor's heading relative to the pelvis sensor's, and the
     /// per-joint anchors, for heading correction while streaming.
     pub heading: HeadingModel,
@@ -82,6 +86,17 @@ impl WalkingFit {
             "sensor headings relative to the pelvis sensor's: {}",
             offsets.join(", ")
         ));
+        let undetermined: Vec<String> = Joint::ALL
+            .iter()
+            .filter(|j| self.heading.undetermined[j.index()].is_some())
+            .map(|j| j.name())
+            .collect();
+        if !undetermined.is_empty() {
+            out.push(format!(
+                "heading offsets UNDETERMINED (rated 0 until the stream finds them): {}",
+                undetermined.join(", ")
+            ));
+        }
         for k in &self.knees {
             out.push(format!(
                 "{} knee: hinge fit {:.4}, excitation {:.3}, {} cycles, axes agree within {:.1}°{}",
@@ -101,7 +116,7 @@ impl Calibration {
     /// Whether the calibration warned that a knee's or ankle's two sensors
     /// disagree in heading (trusted headings only).
     pub fn warns_sensors_disagree(&self) -> bool {
-        self.warnings.iter().any(|w| w.contains(SENSORS_DISAGREE))
+        self.walking.as_ref().is_some_and(|w| w.sensors_disagree)
     }
 }
 
@@ -148,9 +163,12 @@ pub(super) fn walking(
             sensor_heading,
             warnings,
             linked,
+            sensors_disagree,
+            undetermined,
             ..
         }) => {
             window.warnings.extend(warnings);
+            let priors = Joint::ALL.map(|j| gravity_priors(&window, j.parent(), j.child()));
             // Linked legs take the pelvis's heading from the declared axis.
             let declared_axis_error_deg = declared
                 .ok()
@@ -192,9 +210,15 @@ pub(super) fn walking(
                 movement_frames: movement.len(),
                 declared_axis_error_deg,
                 legs_linked: linked,
+                sensors_disagree,
                 heading: HeadingModel {
                     sensor_heading_rad: sensor_heading,
                     anchor,
+                    undetermined: Joint::ALL.map(|j| {
+                        undetermined[j.index()].then(|| Undetermined {
+                            priors: (j.kind == JointKind::Ankle).then_some(priors[j.index()]),
+                        })
+                    }),
                 },
             });
             Ok(cal)
@@ -318,7 +342,7 @@ mod tests {
 
     #[test]
     fn an_ideal_hinge_gives_a_heading_offset_exactly() {
-        use crate::kinematics::calibration::hinge::{gravity_offset, heading_offset};
+        use crate::kinematics::calibration::hinge::{ankle_offset, heading_offset};
         for (seed, offset) in [(6, 0.4), (7, -2.5), (8, 3.0)] {
             let (mut frames, _) = ideal_hinges(0.7, seed);
             // The right shank sensor's fusion believes north is elsewhere.
@@ -329,9 +353,9 @@ mod tests {
             let window = still_means(&frames[..100], &options()).unwrap();
             let movement = &frames[100..];
             let svd = heading_offset(movement, Segment::RightThigh, Segment::RightShank).unwrap();
-            let gravity =
-                gravity_offset(&window, movement, Segment::RightThigh, Segment::RightShank)
-                    .unwrap();
+            let gravity = ankle_offset(&window, movement, Segment::RightThigh, Segment::RightShank)
+                .unwrap()
+                .delta;
             for (name, d) in [("svd", svd), ("gravity", gravity)] {
                 assert!(wrap(d + offset).abs() < 1e-6, "{name}: {d} for {offset}");
             }

@@ -200,7 +200,7 @@ async fn the_summary_carries_gait_figures_and_the_frames_are_stored(b: Backend) 
     // Own simulator: 20 s of gait at 60 Hz, 109.1 steps/min.
     let sim = gaitq::sim::simulate(&gaitq::sim::SimOptions {
         duration_s: 20.0,
-        noise_deg: 0.2,
+        noise_rms_deg: 0.2 * 3f64.sqrt(),
         ..Default::default()
     });
     let rec = sim.recording;

@@ -84,7 +84,7 @@ fn the_real_xsens_trial_keeps_its_sagittal_angles_with_the_walking_calibration()
     {
         let cmc = c.cmc.unwrap();
         eprintln!("{}: CMC {cmc:.3}, RMSE {:.2}°", c.column, c.rmse);
-        assert!(cmc >= 0.98, "{}: CMC {cmc:.3}", c.column);
+        assert!(cmc >= 0.99, "{}: CMC {cmc:.3}", c.column);
     }
 }
 
@@ -157,6 +157,73 @@ fn heading_offsets_at_calibration_are_corrected() {
             eprintln!("{name} seed {seed}: static {fixed:.2}°, walking {walked:.2}°");
             assert!(fixed >= static_at_least, "{name}: static {fixed:.2}°");
             assert!(walked <= walking_at_most, "{name}: walking {walked:.2}°");
+        }
+    }
+}
+
+/// The real Xsens trial as if from 6-D fusion: every sensor's heading
+/// turned by its own angle anywhere in ±180°. Its ankles' offsets come out
+/// as the trusted run's plus the turns, or are said to be undetermined
+/// (a warning, rating 0), never a wrong offset presented as found; its
+/// knees' and hips' flexion keep the trusted run's.
+#[test]
+fn the_real_xsens_trials_ankles_are_found_or_flagged_under_6d_headings() {
+    use gaitq::kinematics::heading::HeadingState;
+    use gaitq::kinematics::rotation::elementary;
+    use gaitq::kinematics::{Axis, Joint, JointKind, Side};
+    let rec = gaitq::formats::import(&common::offline::data("xsens-mtw-walking"))
+        .unwrap()
+        .0;
+    let options = CalibrationOptions::default();
+    let (window, walking) = walking_window(&rec, 1.0, 30.0, &options);
+    let (base, trusted) = solve_recording(&rec, window, &walking).unwrap();
+    let base_heading = base.walking.as_ref().unwrap().heading;
+    let mut rng = gaitq::sim::Rng::new(11);
+    for draw in 0..4 {
+        let turns: [f64; 7] =
+            std::array::from_fn(|_| rng.uniform(-1.0, 1.0) * std::f64::consts::PI);
+        let mut turned = rec.clone();
+        for f in &mut turned.frames {
+            for (q, t) in f.orientations.iter_mut().zip(turns) {
+                *q = q.map(|q| elementary(Axis::Z, t) * q);
+            }
+        }
+        let (cal, got) = solve_recording(&turned, window, &walking).unwrap();
+        let at = cal.walking.as_ref().unwrap().heading.at_calibration();
+        for side in [Side::Left, Side::Right] {
+            let ankle = Joint::new(side, JointKind::Ankle);
+            let (shank, foot) = (ankle.parent().index(), ankle.child().index());
+            let expected = (base_heading.sensor_heading_rad[foot]
+                - base_heading.sensor_heading_rad[shank]
+                + turns[shank]
+                - turns[foot])
+                .to_degrees();
+            let found = at[ankle.index()];
+            let off = (found.offset_deg - expected + 540.0).rem_euclid(360.0) - 180.0;
+            eprintln!(
+                "draw {draw} {ankle}: {:?}, {off:+.2}° from the trusted run's",
+                found.state
+            );
+            if found.state == HeadingState::Undetermined {
+                assert_eq!(found.rating, 0.0);
+                assert!(
+                    cal.warnings
+                        .iter()
+                        .any(|w| w.contains(&ankle.name()) && w.contains("UNDETERMINED")),
+                    "{:?}",
+                    cal.warnings
+                );
+            } else {
+                assert!(off.abs() <= 3.0, "draw {draw}: {ankle} {off:+.2}° off");
+            }
+        }
+        for c in gaitq::analysis::compare(&trusted, &got, 10)
+            .iter()
+            .filter(|c| c.column.ends_with("_flexion") && !c.column.contains("ankle"))
+        {
+            let cmc = c.cmc.unwrap();
+            eprintln!("  {}: CMC {cmc:.3}, RMSE {:.2}°", c.column, c.rmse);
+            assert!(cmc >= 0.99, "draw {draw}: {}: CMC {cmc:.3}", c.column);
         }
     }
 }

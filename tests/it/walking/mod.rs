@@ -6,6 +6,7 @@
 mod accuracy;
 mod service;
 mod tracking;
+mod undetermined;
 
 use common::app::*;
 use common::both_backends;
@@ -20,9 +21,8 @@ use gaitq::sim::{Motion, SimOptions, simulate};
 
 const NPOSE_S: f64 = 2.0;
 const WALK_S: f64 = 20.0;
-/// 1° of noise per sensor: the RMS angle of each sample's error rotation
-/// is 1° (the simulator's `noise_deg` is per axis).
-const NOISE_PER_AXIS_DEG: f64 = 0.577_350_269_189_625_8;
+/// 1° of noise per sensor: the RMS angle of each sample's error rotation.
+const NOISE_RMS_DEG: f64 = 1.0;
 
 /// (static, walking) worst RMSE over the 18 angles, degrees.
 fn both_methods(opt: &SimOptions) -> (f64, f64) {
@@ -62,7 +62,7 @@ fn worst_over_cases(lopsided: bool, errors: &[f64]) -> (f64, f64) {
                     motion,
                     duration_s: NPOSE_S + WALK_S,
                     npose_s: NPOSE_S,
-                    noise_deg: NOISE_PER_AXIS_DEG,
+                    noise_rms_deg: NOISE_RMS_DEG,
                     forward_axis_error_deg: error,
                     lopsided,
                     seed,
@@ -125,7 +125,7 @@ async fn calibrate_walking(
 fn ten_minutes(opt: SimOptions) -> SimOptions {
     SimOptions {
         duration_s: 600.0,
-        noise_deg: NOISE_PER_AXIS_DEG,
+        noise_rms_deg: NOISE_RMS_DEG,
         turn_round_every_s: 60.0,
         ..opt
     }

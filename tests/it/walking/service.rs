@@ -12,7 +12,7 @@ async fn a_walking_session_through_the_service_equals_offline(b: Backend) {
     };
     let sim = simulate(&SimOptions {
         duration_s: 600.0,
-        noise_deg: NOISE_PER_AXIS_DEG,
+        noise_rms_deg: NOISE_RMS_DEG,
         mag_drift_deg_per_min: 0.5,
         mag_step: Some((20.0, 300.0)),
         turn_round_every_s: 60.0,
@@ -132,7 +132,7 @@ async fn a_six_d_calibration_links_the_legs_and_says_so(b: Backend) {
     };
     let sim = simulate(&SimOptions {
         duration_s: NPOSE_S + WALK_S,
-        noise_deg: NOISE_PER_AXIS_DEG,
+        noise_rms_deg: NOISE_RMS_DEG,
         mag_offset_deg: 180.0,
         seed: 4,
         ..SimOptions::default()
@@ -178,7 +178,7 @@ async fn a_resumed_walking_session_keeps_its_heading_correction(b: Backend) {
     };
     let sim = simulate(&SimOptions {
         duration_s: 240.0,
-        noise_deg: NOISE_PER_AXIS_DEG,
+        noise_rms_deg: NOISE_RMS_DEG,
         mag_drift_deg_per_min: 0.5,
         seed: 4,
         ..SimOptions::default()

@@ -100,11 +100,13 @@ fn walking_fit(w: &crate::kinematics::WalkingFit) -> pb::WalkingFit {
         movement_frames: w.movement_frames as u32,
         declared_axis_error_deg: w.declared_axis_error_deg,
         legs_linked: w.legs_linked,
+        sensors_disagree: w.sensors_disagree,
         sensor_heading_deg: w
             .heading
             .sensor_heading_rad
             .iter()
             .map(|c| crate::kinematics::heading::wrap_pi(*c).to_degrees())
             .collect(),
+        joints: super::session::joint_headings(&w.heading.at_calibration()),
     }
 }

@@ -74,6 +74,7 @@ impl From<HeadingState> for pb::HeadingState {
             HeadingState::Startup => pb::HeadingState::Startup,
             HeadingState::Tracking => pb::HeadingState::Tracking,
             HeadingState::Frozen => pb::HeadingState::Frozen,
+            HeadingState::Undetermined => pb::HeadingState::Undetermined,
         }
     }
 }

@@ -3,7 +3,7 @@
 
 use crate::grpc::pb;
 use crate::kinematics::gait::{SessionFigures, SideFigures};
-use crate::kinematics::heading::JointHeading;
+use crate::kinematics::heading::{HeadingState, JointHeading};
 use crate::kinematics::{AngleKind, Joint};
 use crate::session::{SessionRecord, SessionState};
 use crate::sys::clock::rfc3339;
@@ -66,6 +66,11 @@ pub fn session_summary(s: &SessionRecord) -> pb::SessionSummary {
             .as_ref()
             .map(joint_headings)
             .unwrap_or_default(),
+        undetermined_joints: s.state.heading.as_ref().map_or(0, |h| {
+            h.iter()
+                .filter(|j| j.state == HeadingState::Undetermined)
+                .count() as u32
+        }),
     }
 }
 

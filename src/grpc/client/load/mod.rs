@@ -198,7 +198,7 @@ impl Prepared {
 fn load_frames(walking: bool) -> (Vec<pb::ImuFrame>, Vec<pb::ImuFrame>) {
     let sim = crate::sim::simulate(&crate::sim::SimOptions {
         duration_s: if walking { 32.0 } else { 12.0 },
-        noise_deg: 0.5,
+        noise_rms_deg: 0.5 * 3f64.sqrt(),
         turn_deg_per_s: 10.0,
         ..Default::default()
     });

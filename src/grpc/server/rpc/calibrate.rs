@@ -11,6 +11,7 @@ use crate::grpc::server::error::ServiceError;
 use crate::grpc::server::inbound::{Batches, first_start};
 use crate::grpc::server::lifecycle::SHUTDOWN_MESSAGE;
 use crate::grpc::server::method::Rpc;
+use crate::kinematics::calibration::window::{WindowClock, npose_seconds};
 use crate::kinematics::{Calibration, CalibrationOptions, ForwardAxis, SensorFrame};
 use crate::model::PatientId;
 use crate::session::{Admission, FrameGate, RawFrame};
@@ -46,25 +47,15 @@ async fn calibrate_stream(
         .map_err(|m| ServiceError::invalid("start.patient_id", m))?;
     access.record_patient(patient.as_str());
     let options = calibration_options(&start)?;
-    let npose_us = npose_seconds(&start)?.map(|s| (s * 1e6) as i64);
-    let window = read_window(svc, inbound, npose_us).await?;
-    if let Some(npose_us) = npose_us {
-        let movement_s = (window.last_us - npose_us) as f64 / 1e6;
-        if movement_s > MAX_MOVEMENT_S {
-            return Err(ServiceError::invalid(
-                "frames",
-                format!(
-                    "{movement_s:.1} s of movement after the N-pose: send at most {MAX_MOVEMENT_S} s"
-                ),
-            )
-            .into());
-        }
-    }
-    let options = CalibrationOptions {
-        npose_frames: window.npose_frames,
-        rate_hz: window.rate_hz().unwrap_or(options.rate_hz),
-        ..options
-    };
+    let npose_s = (start.method == pb::CalibrationMethod::Walking as i32)
+        .then(|| npose_seconds(start.npose_seconds))
+        .transpose()
+        .map_err(ServiceError::from_calibration)?;
+    let window = read_window(svc, inbound, WindowClock::new(npose_s)).await?;
+    let options = window
+        .clock
+        .options(options)
+        .map_err(ServiceError::from_calibration)?;
     let mut calibration =
         Calibration::compute(&window.frames, &options).map_err(ServiceError::from_calibration)?;
     if let Some(first) = &window.first_rejection {
@@ -101,22 +92,10 @@ async fn calibrate_stream(
 struct Window {
     /// The accepted frames.
     frames: Vec<SensorFrame>,
-    /// For a walking calibration: how many accepted frames lie within the
-    /// N-pose (by their time stamps, from the first accepted frame's).
-    npose_frames: usize,
-    /// The last accepted frame's time after the first's, µs.
-    last_us: i64,
+    /// Their time stamps' account: the N-pose, the movement, the rate.
+    clock: WindowClock,
     rejected: u64,
     first_rejection: Option<String>,
-}
-
-impl Window {
-    /// The frames' rate from their time stamps (the movement's stillness
-    /// test needs time); `None` for fewer than two frames or no time.
-    fn rate_hz(&self) -> Option<f64> {
-        (self.last_us > 0 && self.frames.len() > 1)
-            .then(|| (self.frames.len() - 1) as f64 * 1e6 / self.last_us as f64)
-    }
 }
 
 /// Reads the stream to its half-close, through the frame rules, within
@@ -124,17 +103,15 @@ impl Window {
 async fn read_window(
     svc: &Context,
     mut inbound: Streaming<pb::CalibrateRequest>,
-    npose_us: Option<i64>,
+    clock: WindowClock,
 ) -> Result<Window, Status> {
     let mut gate = FrameGate::default();
     let mut w = Window {
         frames: Vec::new(),
-        npose_frames: 0,
-        last_us: 0,
+        clock,
         rejected: 0,
         first_rejection: None,
     };
-    let mut first_us = None;
     let mut batches = Batches::new(svc.config.max_batch_frames);
     let stopped = svc.lifecycle.stopped();
     tokio::pin!(stopped);
@@ -156,11 +133,7 @@ async fn read_window(
         for f in &batch.frames {
             match gate.admit(&RawFrame::from(f)) {
                 Admission::Accept(frame) => {
-                    let t0 = *first_us.get_or_insert(f.timestamp_us);
-                    if npose_us.is_some_and(|n| f.timestamp_us - t0 < n) {
-                        w.npose_frames += 1;
-                    }
-                    w.last_us = w.last_us.max(f.timestamp_us - t0);
+                    w.clock.accept(f.timestamp_us);
                     w.frames.push(frame)
                 }
                 Admission::Duplicate => {}
@@ -171,27 +144,6 @@ async fn read_window(
                 }
             }
         }
-    }
-}
-
-/// The most movement a walking calibration takes, seconds.
-const MAX_MOVEMENT_S: f64 = 60.0;
-/// The N-pose of a walking calibration when `npose_seconds` is 0.
-const DEFAULT_NPOSE_S: f64 = 2.0;
-
-/// The N-pose length a walking calibration asks for (`None` for the N-pose
-/// method, whose every frame is still).
-fn npose_seconds(start: &pb::CalibrationStart) -> Result<Option<f64>, ServiceError> {
-    if start.method != pb::CalibrationMethod::Walking as i32 {
-        return Ok(None);
-    }
-    match start.npose_seconds {
-        0.0 => Ok(Some(DEFAULT_NPOSE_S)),
-        x if x.is_finite() && x > 0.0 && x <= 30.0 => Ok(Some(x)),
-        x => Err(ServiceError::invalid(
-            "start.npose_seconds",
-            format!("must be more than 0 and at most 30 seconds, got {x}"),
-        )),
     }
 }
 

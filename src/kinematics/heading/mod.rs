@@ -24,115 +24,19 @@
 //!
 //! A few numbers per joint and no allocation per frame.
 
+mod finder;
+mod model;
+
+pub use model::{HeadingModel, HeadingSettings, HeadingState, JointHeading, Undetermined};
+
 use super::Quat;
 use super::angles::SensorFrame;
+pub use super::rotation::wrap_pi;
 use super::rotation::{Axis, elementary};
 use super::skeleton::Joint;
 use super::turn_rate::{Probes, TIME_SLACK_S};
+use finder::Finder;
 use nalgebra::Vector3;
-use std::f64::consts::{PI, TAU};
-
-/// The tracker's settings.
-#[derive(Clone, Copy, Debug, PartialEq)]
-pub struct HeadingSettings {
-    /// The long window's time constant, seconds.
-    pub long_s: f64,
-    /// The short window's, seconds (for steps).
-    pub short_s: f64,
-    /// Short and long disagreeing by more than this (degrees) ...
-    pub step_deg: f64,
-    /// ... for this long (seconds) is a step: re-anchor.
-    pub step_hold_s: f64,
-    /// A segment turning slower than this (degrees per second) is still.
-    pub still_deg_per_s: f64,
-    /// Below this rating (RMS of `w`) the joint's axes are not observable.
-    pub rating_min: f64,
-    /// How often the corrections are recomputed, seconds.
-    pub update_s: f64,
-}
-
-impl Default for HeadingSettings {
-    fn default() -> Self {
-        HeadingSettings {
-            long_s: 10.0,
-            short_s: 1.5,
-            step_deg: 5.0,
-            step_hold_s: 4.0,
-            still_deg_per_s: 20.0,
-            rating_min: 0.4,
-            update_s: 0.1,
-        }
-    }
-}
-
-/// What a walking calibration hands the tracker.
-#[derive(Clone, Copy, Debug, PartialEq)]
-pub struct HeadingModel {
-    /// `C` per sensor at calibration, radians ([`SEGMENTS`] order).
-    pub sensor_heading_rad: [f64; 7],
-    /// Per joint ([`Joint::ALL`] order): the mean `(w sin d, w cos d)` over
-    /// the calibration's movement.
-    pub anchor: [(f64, f64); 6],
-}
-
-impl HeadingModel {
-    /// The anchors' angles, radians.
-    pub fn anchor_rad(&self, joint: Joint) -> f64 {
-        let (s, c) = self.anchor[joint.index()];
-        s.atan2(c)
-    }
-
-    /// The joint's heading offset at calibration: its child sensor's
-    /// heading minus its parent's, radians.
-    fn calibrated_rad(&self, joint: Joint) -> f64 {
-        self.sensor_heading_rad[joint.child().index()]
-            - self.sensor_heading_rad[joint.parent().index()]
-    }
-}
-
-/// A joint's tracking state.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Default)]
-pub enum HeadingState {
-    /// Less than a long window of this stream seen.
-    #[default]
-    Startup,
-    Tracking,
-    /// Not updating: a segment is still, or the axes are near vertical.
-    Frozen,
-}
-
-impl HeadingState {
-    /// The state [`HeadingState::name`] spells `name`.
-    pub fn parse(name: &str) -> Option<HeadingState> {
-        [
-            HeadingState::Startup,
-            HeadingState::Tracking,
-            HeadingState::Frozen,
-        ]
-        .into_iter()
-        .find(|s| s.name() == name)
-    }
-
-    pub const fn name(self) -> &'static str {
-        match self {
-            HeadingState::Startup => "startup",
-            HeadingState::Tracking => "tracking",
-            HeadingState::Frozen => "frozen",
-        }
-    }
-}
-
-/// A joint's heading correction now.
-#[derive(Clone, Copy, Debug, PartialEq, Default)]
-pub struct JointHeading {
-    pub state: HeadingState,
-    /// RMS of the observability weight `w` over the long window, 0..1.
-    pub rating: f64,
-    /// The child sensor's heading relative to the parent's, degrees.
-    pub offset_deg: f64,
-    /// Steps detected and re-anchored so far.
-    pub reanchors: u32,
-}
 
 #[derive(Clone, Copy, Debug, Default)]
 struct Sums {
@@ -160,6 +64,11 @@ struct Track {
     seen_s: f64,
     disagree_s: f64,
     out: JointHeading,
+    /// The offset is not known ([`HeadingState::Undetermined`]).
+    undetermined: bool,
+    /// Found in an earlier stream of a resumed session: the anchor is
+    /// taken from this stream's first seconds.
+    anchor_pending: bool,
 }
 
 /// `(w sin d, w cos d)` of one joint in one frame: the cross and dot
@@ -206,8 +115,16 @@ pub fn anchors(
 pub struct HeadingTracker {
     settings: HeadingSettings,
     model: HeadingModel,
+    /// `q_SB` per segment: the calibration's, with the foot of an ankle
+    /// found while streaming turned to its offset ([`Self::take_mounts`]).
+    mounts: [Quat; 7],
+    /// Each segment's orientation in G at the N-pose (`B0 ⊗ P`).
+    npose_frames: [Quat; 7],
+    remounted: bool,
     /// Segment Z in sensor coordinates, per segment.
     z: [Vector3<f64>; 7],
+    /// Per joint: the search for an undetermined ankle's offset.
+    finders: [Option<Box<Finder>>; 6],
     tracks: [Track; 6],
     probes: Probes,
     correction: [Quat; 7],
@@ -218,9 +135,12 @@ pub struct HeadingTracker {
 }
 
 impl HeadingTracker {
-    /// A tracker for a calibration's `q_SB` and heading model.
+    /// A tracker for a calibration's `q_SB`, its segments' orientations at
+    /// the N-pose (`B0 ⊗ P`, for an ankle found while streaming) and its
+    /// heading model.
     pub fn new(
         sensor_to_segment: &[Quat; 7],
+        npose_frames: &[Quat; 7],
         model: HeadingModel,
         settings: HeadingSettings,
     ) -> HeadingTracker {
@@ -234,10 +154,20 @@ impl HeadingTracker {
             t.out.offset_deg = (model.sensor_heading_rad[j.child().index()]
                 - model.sensor_heading_rad[j.parent().index()])
             .to_degrees();
+            t.undetermined = model.undetermined[j.index()].is_some();
+            if t.undetermined {
+                t.out.state = HeadingState::Undetermined;
+            }
         }
         HeadingTracker {
             settings,
             model,
+            mounts: *sensor_to_segment,
+            npose_frames: *npose_frames,
+            remounted: false,
+            finders: model
+                .undetermined
+                .map(|u| u.and_then(|u| u.priors).map(|p| Box::new(Finder::new(p)))),
             z: sensor_to_segment.map(|q| q * Vector3::z()),
             tracks,
             probes: Probes::default(),
@@ -269,8 +199,63 @@ impl HeadingTracker {
             if was.state == HeadingState::Tracking {
                 track.seen_s = self.settings.long_s;
             }
+            // An ankle an earlier stream found: at its offset then, with
+            // the anchor from this stream's first seconds.
+            if track.undetermined && was.state != HeadingState::Undetermined {
+                self.found(j, was.offset_deg.to_radians(), None);
+            }
         }
         self
+    }
+
+    /// The new `q_SB` of every segment once an ankle's offset is found
+    /// while streaming (its foot's frame turns with it), once.
+    pub fn take_mounts(&mut self) -> Option<[Quat; 7]> {
+        std::mem::take(&mut self.remounted).then_some(self.mounts)
+    }
+
+    /// Segment `ci`'s `q_SB` once its sensor's heading turns by `change`:
+    /// its frame at the N-pose, set with the old heading, turns with it
+    /// (`q_SB ⊗ B⁻¹ q_z(−change) B`, `B` the segment at the N-pose).
+    fn turned_mount(&self, ci: usize, change: f64) -> Quat {
+        let b = self.npose_frames[ci];
+        self.mounts[ci] * (b.inverse() * elementary(Axis::Z, -change) * b)
+    }
+
+    /// Joint `j`'s offset is `delta` (radians) from now on: its child
+    /// sensor's heading turns to it, and its segment frame, set at the
+    /// N-pose with the provisional heading, with it (`q_SB ⊗ B⁻¹ q_z(−Δ) B`,
+    /// `B` the segment at the N-pose). `anchor`: the mean constraint with
+    /// the new axes over the movement that found it; `None` takes it from
+    /// the next seconds.
+    fn found(&mut self, j: Joint, delta: f64, anchor: Option<(f64, f64)>) {
+        let ci = j.child().index();
+        let change = wrap_pi(delta - self.model.calibrated_rad(j));
+        self.model.sensor_heading_rad[ci] += change;
+        self.mounts[ci] = self.turned_mount(ci, change);
+        self.z[ci] = self.mounts[ci] * Vector3::z();
+        self.remounted = true;
+        self.finders[j.index()] = None;
+        let track = &mut self.tracks[j.index()];
+        track.undetermined = false;
+        track.disagree_s = 0.0;
+        track.out.offset_deg = wrap_pi(delta).to_degrees();
+        match anchor {
+            Some((s, c)) => {
+                self.model.anchor[j.index()] = (s, c);
+                track.long = Sums { s, c };
+                track.short = track.long;
+                track.w2 = s * s + c * c;
+                track.anchor_pending = false;
+            }
+            None => {
+                track.long = Sums::default();
+                track.short = Sums::default();
+                track.w2 = 0.0;
+                track.seen_s = 0.0;
+                track.anchor_pending = true;
+            }
+        }
     }
 
     /// Every joint's state, in [`Joint::ALL`] order.
@@ -327,6 +312,9 @@ impl HeadingTracker {
             if dt == 0.0 || !self.probes.moving(j, st.still_deg_per_s) {
                 continue;
             }
+            if let Some(f) = &mut self.finders[j.index()] {
+                f.add(&qp, &qc, dt);
+            }
             let (ws, wc) = constraint(&qp, &self.z[pi], &qc, &self.z[ci]);
             track.long.blend(ws, wc, a_long);
             track.short.blend(ws, wc, a_short);
@@ -337,6 +325,17 @@ impl HeadingTracker {
             return;
         }
         self.next_update = t + st.update_s;
+        for j in Joint::ALL {
+            let found = self.finders[j.index()].as_mut().and_then(|f| f.try_find());
+            if let Some((offset, stats)) = found {
+                let (pi, ci) = (j.parent().index(), j.child().index());
+                // The child's segment Z once its frame turns to the offset.
+                let change = wrap_pi(offset.delta - self.model.calibrated_rad(j));
+                let zc = self.turned_mount(ci, change) * Vector3::z();
+                let anchor = stats.constraint_mean(&self.z[pi], &zc);
+                self.found(j, offset.delta, Some(anchor));
+            }
+        }
         let mut heading = self.model.sensor_heading_rad;
         for j in Joint::ALL {
             let moving = self.probes.moving(j, st.still_deg_per_s);
@@ -354,12 +353,22 @@ impl HeadingTracker {
             } else {
                 track.disagree_s = 0.0;
             }
+            if track.anchor_pending && track.seen_s >= st.short_s {
+                self.model.anchor[j.index()] = (track.long.s, track.long.c);
+                track.anchor_pending = false;
+            }
             let cal = self.model.calibrated_rad(j);
-            let delta = wrap_pi(track.long.angle() - self.model.anchor_rad(j)) + cal;
+            let delta = if track.anchor_pending {
+                cal
+            } else {
+                wrap_pi(track.long.angle() - self.model.anchor_rad(j)) + cal
+            };
             heading[ci] = heading[pi] + delta;
             track.out.offset_deg = wrap_pi(delta).to_degrees();
-            track.out.rating = rating;
-            track.out.state = if !moving || rating < st.rating_min {
+            track.out.rating = if track.undetermined { 0.0 } else { rating };
+            track.out.state = if track.undetermined {
+                HeadingState::Undetermined
+            } else if !moving || rating < st.rating_min {
                 HeadingState::Frozen
             } else if track.seen_s < st.long_s {
                 HeadingState::Startup
@@ -369,10 +378,4 @@ impl HeadingTracker {
         }
         self.correction = heading.map(|c| elementary(Axis::Z, c));
     }
-}
-
-/// An angle in (−π, π].
-pub fn wrap_pi(a: f64) -> f64 {
-    let w = (a + PI).rem_euclid(TAU) - PI;
-    if w == -PI { PI } else { w }
 }

@@ -1,0 +1,121 @@
+//! A joint whose heading offset the calibration's movement does not show:
+//! named in a warning, UNDETERMINED with rating 0 at calibration and in
+//! the stream, never an offset of 0 in silence; and an ankle's found by
+//! the stream's tracker within a minute of walking.
+use super::*;
+use gaitq::kinematics::heading::HeadingState;
+use gaitq::kinematics::{Joint, JointKind, Segment, Side, StreamSolver};
+
+/// Each sensor's heading error in `opt`'s recording: the turn about the
+/// vertical between its first sample and the same recording's without
+/// heading errors (same mounts and noise).
+fn heading_errors(opt: &SimOptions) -> [f64; 7] {
+    let with = simulate(opt);
+    let without = simulate(&SimOptions {
+        mag_offset_deg: 0.0,
+        ..opt.clone()
+    });
+    std::array::from_fn(|i| {
+        let a = with.recording.frames[0].orientations[i].unwrap();
+        let b = without.recording.frames[0].orientations[i].unwrap();
+        (a * b.inverse()).scaled_axis().z
+    })
+}
+
+fn wrap_deg(d: f64) -> f64 {
+    (d + 540.0).rem_euclid(360.0) - 180.0
+}
+
+#[test]
+fn an_ankle_the_calibration_cannot_see_is_undetermined_until_the_walk_shows_it() {
+    // Sit-to-stands (planar) show no heading offset; 6-D fusion puts the
+    // sensors' headings anywhere in ±180°.
+    for seed in 1..=4 {
+        let opt = SimOptions {
+            duration_s: NPOSE_S + WALK_S,
+            motion: Motion::SitToStand,
+            noise_rms_deg: NOISE_RMS_DEG,
+            mag_offset_deg: 180.0,
+            seed,
+            ..SimOptions::default()
+        };
+        let sit = simulate(&opt);
+        let (window, options) = walking_window(
+            &sit.recording,
+            NPOSE_S,
+            WALK_S,
+            &CalibrationOptions::default(),
+        );
+        let range = window.frames(&sit.recording);
+        let cal = gaitq::kinematics::Calibration::compute(&sit.recording.frames[range], &options)
+            .expect("a walking calibration on sit-to-stands");
+        let ankles = [Side::Left, Side::Right].map(|s| Joint::new(s, JointKind::Ankle));
+        for ankle in ankles {
+            assert!(
+                cal.warnings
+                    .iter()
+                    .any(|w| w.contains(&ankle.name()) && w.contains("UNDETERMINED")),
+                "seed {seed}: no warning names {ankle}: {:?}",
+                cal.warnings
+            );
+            let at = cal.walking.as_ref().unwrap().heading.at_calibration()[ankle.index()];
+            assert_eq!(at.state, HeadingState::Undetermined, "seed {seed}: {ankle}");
+            assert_eq!(at.rating, 0.0, "seed {seed}: {ankle}");
+        }
+        // Then the patient walks: the same sensors, mounts and headings.
+        let walk = simulate(&SimOptions {
+            motion: Motion::Gait,
+            duration_s: NPOSE_S + 60.0,
+            ..opt.clone()
+        });
+        let errors = heading_errors(&opt);
+        let mut solver = StreamSolver::new(&cal);
+        let mut found_at = [None; 2];
+        for (t, f) in walk.recording.times.iter().zip(&walk.recording.frames) {
+            solver.solve(*t, f);
+            let joints = solver.heading().unwrap();
+            for (i, ankle) in ankles.iter().enumerate() {
+                let h = joints[ankle.index()];
+                if h.state == HeadingState::Undetermined {
+                    assert!(
+                        h.rating < 0.3,
+                        "seed {seed}: {ankle} rated {} at {t} s",
+                        h.rating
+                    );
+                } else if found_at[i].is_none() {
+                    found_at[i] = Some(*t);
+                }
+            }
+        }
+        let joints = solver.heading().unwrap();
+        for (i, (ankle, (shank, foot))) in ankles
+            .iter()
+            .zip([
+                (Segment::LeftShank, Segment::LeftFoot),
+                (Segment::RightShank, Segment::RightFoot),
+            ])
+            .enumerate()
+        {
+            let truth = (errors[shank.index()] - errors[foot.index()]).to_degrees();
+            let got = joints[ankle.index()].offset_deg;
+            eprintln!(
+                "seed {seed} {ankle}: found at {:?} s, offset {got:+.2}° (truly {:+.2}°)",
+                found_at[i],
+                wrap_deg(truth)
+            );
+            assert!(found_at[i].is_some(), "seed {seed}: {ankle} never found");
+            assert_ne!(joints[ankle.index()].state, HeadingState::Undetermined);
+            assert!(
+                wrap_deg(got - truth).abs() <= 2.0,
+                "seed {seed}: {ankle} at {got:.2}°, truly {truth:.2}°"
+            );
+        }
+        // The knees' offsets need a walking calibration: still undetermined,
+        // and rated so.
+        for side in [Side::Left, Side::Right] {
+            let knee = joints[Joint::new(side, JointKind::Knee).index()];
+            assert_eq!(knee.state, HeadingState::Undetermined, "seed {seed}");
+            assert_eq!(knee.rating, 0.0);
+        }
+    }
+}
