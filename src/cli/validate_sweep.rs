@@ -264,8 +264,12 @@ pub fn sweep(seeds: u64) -> Result<()> {
     );
     let _ = writeln!(
         s,
-        "  {:<48} {:>12} {:>8} {:>12} {:>8} {:>6}",
-        "ankle motion", "1°: legs", "ankles", "2°: legs", "ankles", ""
+        "  'undetermined' as above; an ankle undetermined at calibration and never found is flagged so (rating 0), not reported as good: its RMSE is the provisional offset's"
+    );
+    let _ = writeln!(
+        s,
+        "  {:<48} {:>12} {:>8} {:>7} {:>12} {:>8} {:>7} {:>8}",
+        "ankle motion", "1°: legs", "ankles", "undet.", "2°: legs", "ankles", "undet.", ""
     );
     for (name, motion) in ankle_motions() {
         let six_d = SimOptions {
@@ -274,23 +278,25 @@ pub fn sweep(seeds: u64) -> Result<()> {
             ..motion
         };
         let mut row = Vec::new();
-        let mut ok = true;
+        let (mut ok, mut flagged) = (true, true);
         for level in [1.0, 2.0] {
             let mut w = Worst::default();
             for seed in 1..=3 {
                 w.add(&run(&long(&six_d, 120.0, level, seed))?);
             }
             ok &= w.worst() <= bound(level);
+            flagged &= w.legs <= bound(level) && (w.ankles <= bound(level) || w.unfound == 3);
             row.push(w);
         }
+        let verdict = match (ok, flagged) {
+            (true, _) => "ok",
+            (false, true) => "flagged",
+            (false, false) => "OVER",
+        };
         let _ = writeln!(
             s,
-            "  {name:<48} {:>12.2} {:>8.2} {:>12.2} {:>8.2} {:>6}",
-            row[0].legs,
-            row[0].ankles,
-            row[1].legs,
-            row[1].ankles,
-            mark(ok)
+            "  {name:<48} {:>12.2} {:>8.2} {:>7} {:>12.2} {:>8.2} {:>7} {verdict:>8}",
+            row[0].legs, row[0].ankles, row[0].unfound, row[1].legs, row[1].ankles, row[1].unfound,
         );
     }
     print!("{s}");

@@ -89,6 +89,10 @@ pub enum Unobserved {
     /// the jackknife's standard error): the movement does not pin the
     /// axes (the gravity constraint has more than one solution).
     Scattered { se_deg: f64 },
+    /// The gravity constraint misses by this RMS angle (degrees): the
+    /// joint moves too far from one hinge for its offset to be read from
+    /// one.
+    NotAHinge { residual_deg: f64 },
     /// Too few frames or stretches to tell.
     TooLittle,
 }
@@ -109,6 +113,10 @@ impl std::fmt::Display for Unobserved {
                 f,
                 "the estimate scatters by {se_deg:.1}° between stretches of the movement (at most {MAX_SE_DEG}°)"
             ),
+            Unobserved::NotAHinge { residual_deg } => write!(
+                f,
+                "it moves too far from one hinge: the axes' tilts differ by {residual_deg:.1}° RMS (at most {MAX_RESIDUAL_DEG}°)"
+            ),
             Unobserved::TooLittle => write!(f, "the movement is too short"),
         }
     }
@@ -116,6 +124,11 @@ impl std::fmt::Display for Unobserved {
 
 /// How far (RMS, degrees) each segment's up direction must swing.
 pub const MIN_TILT_SPREAD_DEG: f64 = 5.0;
+/// How far (RMS, degrees) the two sides' axes may tilt apart: the
+/// simulator's ankle, with 4° of inversion and 3° of rotation beside
+/// dorsiflexion, misses by 3.1°; with 10° of inversion by 8°, which pulls
+/// its offset 7° off.
+pub const MAX_RESIDUAL_DEG: f64 = 5.0;
 /// How far (RMS, degrees) the axis must tilt out of the horizontal.
 pub const MIN_AXIS_TILT_DEG: f64 = 2.0;
 /// The largest jackknife standard error (degrees) of a determined offset:
@@ -145,6 +158,10 @@ pub struct Offset {
     pub se_deg: f64,
     /// The axes in each sensor's coordinates (unit).
     pub axes: [Vector3<f64>; 2],
+    /// How far the hinge's gravity constraint misses, RMS over the
+    /// movement, the noise's share taken out: the angle (degrees) by which
+    /// `u_p·j_p` and `u_c·j_c` differ, 0 for an ideal hinge.
+    pub residual_deg: f64,
 }
 
 impl OffsetStats {
@@ -272,10 +289,13 @@ impl OffsetStats {
         let jp = x.fixed_rows::<3>(0).into_owned().try_normalize(1e-9)?;
         let jc = x.fixed_rows::<3>(3).into_owned().try_normalize(1e-9)?;
         let delta = self.delta_for(&jp, &jc)?;
+        let xn = Vector6::new(jp.x, jp.y, jp.z, jc.x, jc.y, jc.z);
+        let residual = (xn.dot(&(m * xn)) / self.n as f64).max(0.0);
         Some(Offset {
             delta,
             se_deg: 0.0,
             axes: [jp, jc],
+            residual_deg: residual.sqrt().asin().to_degrees(),
         })
     }
 
@@ -318,6 +338,11 @@ impl OffsetStats {
             return Err(Unobserved::NoTilt { spread_deg: tilt });
         }
         let mut best = all.gravity_axes(priors).ok_or(Unobserved::AxesVertical)?;
+        if best.residual_deg > MAX_RESIDUAL_DEG {
+            return Err(Unobserved::NotAHinge {
+                residual_deg: best.residual_deg,
+            });
+        }
         let axis_tilt = all.axis_tilt_deg(&best.axes, &priors.noise);
         if axis_tilt < MIN_AXIS_TILT_DEG {
             return Err(Unobserved::AxisLevel {
@@ -353,7 +378,8 @@ mod tests {
     /// An ideal hinge about `axis` (child coordinates = parent's at zero
     /// flexion), both segments tilting as a shank and foot do in gait,
     /// the child sensor's global frame turned `offset`, random mounts, and
-    /// white noise of `rms_deg` (RMS angle) on every sample; in stretches
+    /// white noise of `rms_deg` (RMS angle) on every sample, the child
+    /// turning `wobble` (radians) about its forward axis besides; in stretches
     /// of 5 s over a minute (the calibration's longest movement); the
     /// parent rolls by `roll_amplitude` (radians) about its
     /// forward axis, which tilts the hinge. Returns the stretches, the true axes in each
@@ -362,6 +388,7 @@ mod tests {
         offset: f64,
         rms_deg: f64,
         roll_amplitude: f64,
+        wobble: f64,
         seed: u64,
     ) -> (Vec<OffsetStats>, [Vector3<f64>; 2], [Vector3<f64>; 2]) {
         let mut rng = Rng::new(seed);
@@ -381,7 +408,9 @@ mod tests {
                 * b0
                 * elementary(Axis::X, roll)
                 * elementary(Axis::Z, pitch);
-            let child = parent * elementary(Axis::Z, flex);
+            let child = parent
+                * elementary(Axis::Z, flex)
+                * elementary(Axis::X, wobble * (t * 6.0 + 2.0).sin());
             let qp = parent * mp.inverse() * rng.small_rotation(sigma);
             let qc =
                 elementary(Axis::Z, -offset) * child * mc.inverse() * rng.small_rotation(sigma);
@@ -401,7 +430,7 @@ mod tests {
             let offset = wrap_pi(seed as f64 * 0.83 - 3.0);
             for rms in [0.0, 0.5, 1.0, 1.5, 2.0, 2.5, 3.0] {
                 // Gait tilts a shank's axis by about 10° either side.
-                let (stretches, axes, up) = hinge(offset, rms, 0.25, seed);
+                let (stretches, axes, up) = hinge(offset, rms, 0.25, 0.0, seed);
                 let var = (rms.to_radians()).powi(2) / 3.0;
                 let priors = OffsetPriors {
                     npose_up: up,
@@ -436,7 +465,7 @@ mod tests {
         // u·j = 0 on both sides for either sign of each axis: the offset
         // and the offset + 180° fit alike.
         for seed in 1..=4 {
-            let (stretches, _, up) = hinge(1.0, 1.0, 0.0, seed);
+            let (stretches, _, up) = hinge(1.0, 1.0, 0.0, 0.0, seed);
             let priors = OffsetPriors {
                 npose_up: up,
                 noise: [1f64.to_radians().powi(2) / 3.0; 2],
@@ -444,6 +473,24 @@ mod tests {
             let got = OffsetStats::gravity(&stretches, &priors);
             assert!(
                 matches!(got, Err(Unobserved::AxisLevel { .. })),
+                "seed {seed}: {got:?}"
+            );
+        }
+    }
+
+    #[test]
+    fn a_joint_far_from_a_hinge_is_refused() {
+        // The child also turns ±12° about its forward axis, out of phase
+        // with flexion: no hinge fits.
+        for seed in 1..=4 {
+            let (stretches, _, up) = hinge(1.0, 1.0, 0.25, 0.21, seed);
+            let priors = OffsetPriors {
+                npose_up: up,
+                noise: [1f64.to_radians().powi(2) / 3.0; 2],
+            };
+            let got = OffsetStats::gravity(&stretches, &priors);
+            assert!(
+                matches!(got, Err(Unobserved::NotAHinge { residual_deg }) if residual_deg > MAX_RESIDUAL_DEG),
                 "seed {seed}: {got:?}"
             );
         }
