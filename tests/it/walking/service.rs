@@ -270,6 +270,80 @@ async fn a_resumed_walking_session_keeps_its_heading_correction(b: Backend) {
 }
 both_backends!(a_resumed_walking_session_keeps_its_heading_correction);
 
+/// Through the service: a walking calibration on sit-to-stands (planar, so
+/// no heading offset shows) returns its knees and ankles UNDETERMINED with
+/// rating 0 in `Calibration.walking.joints`, stored so; a session too short
+/// for the tracker to find the ankles reports them UNDETERMINED in its
+/// batches and counts them in its summary.
+async fn undetermined_joints_are_said_on_the_wire_and_in_the_summary(b: Backend) {
+    let Some(app) = spawn_app(b).await else {
+        return;
+    };
+    let sim = simulate(&SimOptions {
+        duration_s: NPOSE_S + WALK_S,
+        motion: gaitq::sim::Motion::SitToStand,
+        noise_rms_deg: NOISE_RMS_DEG,
+        seed: 5,
+        ..SimOptions::default()
+    });
+    let rec = &sim.recording;
+    let (window, _) = walking_window(rec, NPOSE_S, WALK_S, &CalibrationOptions::default());
+    let cal = calibrate_walking(&app, "p-undetermined", rec, window).await;
+    let fit = cal.walking.as_ref().unwrap();
+    let names: Vec<&str> = fit.joints.iter().map(|j| j.joint.as_str()).collect();
+    assert_eq!(
+        names,
+        [
+            "left_hip",
+            "right_hip",
+            "left_knee",
+            "right_knee",
+            "left_ankle",
+            "right_ankle"
+        ]
+    );
+    for j in &fit.joints {
+        let undetermined = j.state == pb::HeadingState::Undetermined as i32;
+        assert_eq!(undetermined, !j.joint.ends_with("hip"), "{j:?}");
+        if undetermined {
+            assert_eq!(j.rating, 0.0, "{j:?}");
+            assert!(
+                cal.warnings.iter().any(|w| w.contains(&j.joint)),
+                "no warning names {}: {:?}",
+                j.joint,
+                cal.warnings
+            );
+        }
+    }
+    let stored = app
+        .client
+        .clone()
+        .get_calibration(pb::GetCalibrationRequest {
+            calibration_id: cal.calibration_id.clone(),
+        })
+        .await
+        .unwrap()
+        .into_inner();
+    assert_eq!(stored.walking, cal.walking);
+    // 20 s of the same sit-to-stands: the tracker finds nothing.
+    let batches: Vec<Vec<pb::ImuFrame>> = imu_frames(rec, 0..rec.len())
+        .chunks(200)
+        .map(<[_]>::to_vec)
+        .collect();
+    let (out, summary) = run_session(&app, session_start("p-undetermined"), batches)
+        .await
+        .unwrap();
+    for batch in out.iter().filter(|b| !b.heading.is_empty()) {
+        for h in batch.heading.iter().filter(|h| !h.joint.ends_with("hip")) {
+            assert_eq!(h.state, pb::HeadingState::Undetermined as i32, "{h:?}");
+            assert!(h.rating < 0.3, "{h:?}");
+        }
+    }
+    assert_eq!(summary.undetermined_joints, 4, "{:?}", summary.heading);
+    app.finish().await;
+}
+both_backends!(undetermined_joints_are_said_on_the_wire_and_in_the_summary);
+
 both_backends!(
     a_walking_session_through_the_service_equals_offline,
     a_six_d_calibration_links_the_legs_and_says_so,

@@ -1,7 +1,8 @@
 //! A joint whose heading offset the calibration's movement does not show:
 //! named in a warning, UNDETERMINED with rating 0 at calibration and in
 //! the stream, never an offset of 0 in silence; and an ankle's found by
-//! the stream's tracker within a minute of walking.
+//! the stream's tracker within a minute of walking, and kept by a
+//! resumed stream.
 use super::*;
 use gaitq::kinematics::heading::HeadingState;
 use gaitq::kinematics::{Joint, JointKind, Segment, Side, StreamSolver};
@@ -71,7 +72,25 @@ fn an_ankle_the_calibration_cannot_see_is_undetermined_until_the_walk_shows_it()
         let errors = heading_errors(&opt);
         let mut solver = StreamSolver::new(&cal);
         let mut found_at = [None; 2];
-        for (t, f) in walk.recording.times.iter().zip(&walk.recording.frames) {
+        // The stream is interrupted at 50 s and resumed from its states:
+        // an ankle found before goes on from its offset.
+        let resume_at = walk
+            .recording
+            .times
+            .iter()
+            .position(|t| *t >= 50.0)
+            .unwrap();
+        for (i, (t, f)) in walk
+            .recording
+            .times
+            .iter()
+            .zip(&walk.recording.frames)
+            .enumerate()
+        {
+            if i == resume_at {
+                let saved = solver.heading().unwrap();
+                solver = StreamSolver::resumed(&cal, Some(&saved));
+            }
             solver.solve(*t, f);
             let joints = solver.heading().unwrap();
             for (i, ankle) in ankles.iter().enumerate() {
