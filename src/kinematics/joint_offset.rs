@@ -289,14 +289,27 @@ impl OffsetStats {
         let jp = x.fixed_rows::<3>(0).into_owned().try_normalize(1e-9)?;
         let jc = x.fixed_rows::<3>(3).into_owned().try_normalize(1e-9)?;
         let delta = self.delta_for(&jp, &jc)?;
-        let xn = Vector6::new(jp.x, jp.y, jp.z, jc.x, jc.y, jc.z);
-        let residual = (xn.dot(&(m * xn)) / self.n as f64).max(0.0);
         Some(Offset {
             delta,
             se_deg: 0.0,
             axes: [jp, jc],
-            residual_deg: residual.sqrt().asin().to_degrees(),
+            residual_deg: self.residual_deg(&[jp, jc], noise),
         })
+    }
+
+    /// How far (RMS, degrees) `u_p·j_p` and `u_c·j_c` differ over these
+    /// frames for the axes `j`, the noise's share taken out.
+    pub fn residual_deg(&self, axes: &[Vector3<f64>; 2], noise: &[f64; 2]) -> f64 {
+        let [jp, jc] = axes;
+        let x = Vector6::new(jp.x, jp.y, jp.z, jc.x, jc.y, jc.z);
+        let n = self.n.max(1) as f64;
+        let mut r = x.dot(&(self.m * x)) / n;
+        // Noise adds σ²(1 − (u·j)²) per side on average.
+        for (side, j) in axes.iter().enumerate() {
+            let block = self.m.fixed_view::<3, 3>(3 * side, 3 * side);
+            r -= noise[side] * (1.0 - j.dot(&(block * j)) / n);
+        }
+        r.max(0.0).sqrt().min(1.0).asin().to_degrees()
     }
 
     /// How far (RMS, degrees) the axes `j` tilt out of the horizontal over
