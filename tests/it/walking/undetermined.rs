@@ -138,3 +138,78 @@ fn an_ankle_the_calibration_cannot_see_is_undetermined_until_the_walk_shows_it()
         }
     }
 }
+
+/// 6-D headings across noise levels: every angle within two sensors'
+/// noise floor (`noise × √(2/3)`) plus 0.5°, and no cliff between
+/// neighbouring levels; an ankle far from a hinge (±10° of inversion) is
+/// flagged UNDETERMINED, not reported as found.
+#[test]
+fn six_d_accuracy_degrades_with_noise_without_a_cliff() {
+    let mut last: Option<f64> = None;
+    for level in [0.5, 0.9, 1.0, 1.5, 1.73, 2.0, 2.5, 3.0] {
+        let opt = SimOptions {
+            duration_s: 120.0,
+            noise_rms_deg: level,
+            mag_offset_deg: 180.0,
+            mag_drift_deg_per_min: 0.5,
+            turn_round_every_s: 60.0,
+            seed: 2,
+            ..SimOptions::default()
+        };
+        let sim = simulate(&opt);
+        let (window, options) = walking_window(
+            &sim.recording,
+            NPOSE_S,
+            WALK_S,
+            &CalibrationOptions::default(),
+        );
+        let (cal, got) = solve_recording(&sim.recording, window, &options).unwrap();
+        let worst = worst_rmse(&sim.truth, &got);
+        let bound = level * (2.0f64 / 3.0).sqrt() + 0.5;
+        eprintln!("{level}° RMS: worst {worst:.2}° (bound {bound:.2}°)");
+        assert!(worst <= bound, "{level}° RMS: {worst:.2}° over {bound:.2}°");
+        let at = cal.walking.unwrap().heading.at_calibration();
+        assert!(at.iter().all(|j| j.state != HeadingState::Undetermined));
+        if let Some(l) = last {
+            assert!(
+                (worst - l).abs() <= 0.5,
+                "{level}° RMS: from {l:.2}° to {worst:.2}°"
+            );
+        }
+        last = Some(worst);
+    }
+    let far = SimOptions {
+        duration_s: NPOSE_S + WALK_S,
+        noise_rms_deg: 1.0,
+        mag_offset_deg: 180.0,
+        ankle: gaitq::sim::AnkleVariant {
+            scale: [1.0, 2.5, 1.0],
+            shift: [0.0; 3],
+        },
+        seed: 1,
+        ..SimOptions::default()
+    };
+    let sim = simulate(&far);
+    let (window, options) = walking_window(
+        &sim.recording,
+        NPOSE_S,
+        WALK_S,
+        &CalibrationOptions::default(),
+    );
+    let (cal, _) = solve_recording(&sim.recording, window, &options).unwrap();
+    let at = cal.walking.unwrap().heading.at_calibration();
+    for ankle in [Side::Left, Side::Right].map(|s| Joint::new(s, JointKind::Ankle)) {
+        assert_eq!(
+            at[ankle.index()].state,
+            HeadingState::Undetermined,
+            "{ankle}"
+        );
+        assert!(
+            cal.warnings
+                .iter()
+                .any(|w| w.contains(&ankle.name()) && w.contains("too far from one hinge")),
+            "{:?}",
+            cal.warnings
+        );
+    }
+}
