@@ -131,8 +131,14 @@ fn ten_minutes(opt: SimOptions) -> SimOptions {
     }
 }
 
-/// The truth and the walking method's angles.
-fn walked(opt: &SimOptions) -> (gaitq::model::AngleSeries, gaitq::model::AngleSeries) {
+/// The truth, the walking calibration and its angles of `opt`'s recording.
+fn walked_with_calibration(
+    opt: &SimOptions,
+) -> (
+    gaitq::model::AngleSeries,
+    gaitq::kinematics::Calibration,
+    gaitq::model::AngleSeries,
+) {
     let sim = simulate(opt);
     let (window, options) = walking_window(
         &sim.recording,
@@ -140,8 +146,14 @@ fn walked(opt: &SimOptions) -> (gaitq::model::AngleSeries, gaitq::model::AngleSe
         WALK_S,
         &CalibrationOptions::default(),
     );
-    let (_, angles) = solve_recording(&sim.recording, window, &options).unwrap();
-    (sim.truth, angles)
+    let (cal, got) = solve_recording(&sim.recording, window, &options).unwrap();
+    (sim.truth, cal, got)
+}
+
+/// The truth and the walking method's angles.
+fn walked(opt: &SimOptions) -> (gaitq::model::AngleSeries, gaitq::model::AngleSeries) {
+    let (truth, _, angles) = walked_with_calibration(opt);
+    (truth, angles)
 }
 
 /// The worst RMSE over the 18 angles in each one-second window.

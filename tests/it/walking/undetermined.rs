@@ -156,15 +156,8 @@ fn six_d_accuracy_degrades_with_noise_without_a_cliff() {
             seed: 2,
             ..SimOptions::default()
         };
-        let sim = simulate(&opt);
-        let (window, options) = walking_window(
-            &sim.recording,
-            NPOSE_S,
-            WALK_S,
-            &CalibrationOptions::default(),
-        );
-        let (cal, got) = solve_recording(&sim.recording, window, &options).unwrap();
-        let worst = worst_rmse(&sim.truth, &got);
+        let (truth, cal, got) = walked_with_calibration(&opt);
+        let worst = worst_rmse(&truth, &got);
         let bound = level * (2.0f64 / 3.0).sqrt() + 0.5;
         eprintln!("{level}° RMS: worst {worst:.2}° (bound {bound:.2}°)");
         assert!(worst <= bound, "{level}° RMS: {worst:.2}° over {bound:.2}°");
@@ -189,14 +182,7 @@ fn six_d_accuracy_degrades_with_noise_without_a_cliff() {
         seed: 1,
         ..SimOptions::default()
     };
-    let sim = simulate(&far);
-    let (window, options) = walking_window(
-        &sim.recording,
-        NPOSE_S,
-        WALK_S,
-        &CalibrationOptions::default(),
-    );
-    let (cal, _) = solve_recording(&sim.recording, window, &options).unwrap();
+    let (_, cal, _) = walked_with_calibration(&far);
     let at = cal.walking.unwrap().heading.at_calibration();
     for ankle in [Side::Left, Side::Right].map(|s| Joint::new(s, JointKind::Ankle)) {
         assert_eq!(
