@@ -65,7 +65,9 @@ pub fn walking_window_after(
     (Window::Between(start, end + walk_s), options)
 }
 
-/// Calibrates on `window` and computes the angles of every frame.
+/// Calibrates on `window` and computes the angles of every frame; where
+/// the stream finds a heading offset the calibration left undetermined,
+/// a second pass solves every frame with it.
 pub fn solve_recording(
     rec: &Recording,
     window: Window,
@@ -73,13 +75,23 @@ pub fn solve_recording(
 ) -> Result<(Calibration, AngleSeries), CalibrationError> {
     let range = window.frames(rec);
     let calibration = Calibration::compute(&rec.frames[range], options)?;
-    let mut solver = StreamSolver::new(&calibration);
-    let frames = rec
-        .times
-        .iter()
-        .zip(&rec.frames)
-        .map(|(t, f)| solver.solve(*t, f).1)
-        .collect();
+    let pass = |calibration: &Calibration| {
+        let mut solver = StreamSolver::new(calibration);
+        let frames: Vec<_> = rec
+            .times
+            .iter()
+            .zip(&rec.frames)
+            .map(|(t, f)| solver.solve(*t, f).1)
+            .collect();
+        (frames, solver.refined_calibration(calibration))
+    };
+    // A heading offset the calibration left undetermined and the stream
+    // found later: solved again from the start with it, as a stream
+    // cannot.
+    let frames = match pass(&calibration) {
+        (_, Some(refined)) => pass(&refined).0,
+        (frames, None) => frames,
+    };
     Ok((
         calibration,
         AngleSeries {

@@ -186,6 +186,18 @@ impl StreamSolver {
         }
     }
 
+    /// `calibration` as this stream has refined it, once it has found a
+    /// heading offset the calibration left undetermined (an ankle's): its
+    /// sensor headings, anchors and `q_SB` with the offset; `None` before.
+    /// Offline, a second pass with it solves the frames before the find.
+    pub fn refined_calibration(&self, calibration: &Calibration) -> Option<Calibration> {
+        let (model, mounts) = self.heading.as_ref()?.refined()?;
+        let mut refined = calibration.clone();
+        refined.sensor_to_segment = mounts;
+        refined.walking.as_mut()?.heading = model;
+        Some(refined)
+    }
+
     /// Every joint's heading correction now; `None` when not tracked.
     pub fn heading(&self) -> Option<[JointHeading; 6]> {
         self.heading.as_ref().map(HeadingTracker::joints)

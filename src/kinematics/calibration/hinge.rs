@@ -237,18 +237,25 @@ pub(super) fn knee_fit(
 }
 
 /// Stretches the calibration's movement is cut into for the jackknife of
-/// [`OffsetStats::gravity`].
+/// [`OffsetStats::gravity`], at most; each holds at least
+/// [`MIN_STRETCH_S`] of movement (a stride or two), so that a short walk
+/// gives too few to tell rather than stretches that are not independent.
 const STRETCHES: usize = 10;
+/// The shortest stretch, seconds.
+const MIN_STRETCH_S: f64 = 2.0;
 
-/// The sums of a joint's movement in [`STRETCHES`] stretches of equal
-/// length.
+/// The sums of a joint's movement (frames at `rate_hz`) in stretches of
+/// equal length.
 pub(super) fn stretches(
     movement: &[SensorFrame],
     parent: Segment,
     child: Segment,
+    rate_hz: f64,
 ) -> Vec<OffsetStats> {
-    let mut out = vec![OffsetStats::default(); STRETCHES];
-    let len = movement.len().div_ceil(STRETCHES).max(1);
+    let longest = (movement.len() as f64 / (MIN_STRETCH_S * rate_hz)).floor() as usize;
+    let count = longest.clamp(1, STRETCHES);
+    let mut out = vec![OffsetStats::default(); count];
+    let len = movement.len().div_ceil(count).max(1);
     for (i, f) in movement.iter().enumerate() {
         if let (Some(qp), Some(qc)) = (
             f.orientations[parent.index()],
@@ -277,15 +284,17 @@ pub(super) fn gravity_priors(
 }
 
 /// An ankle's heading offset from its gravity-only hinge axes
-/// ([`OffsetStats::gravity`]), or why the movement does not determine it.
+/// ([`OffsetStats::gravity`]) over `movement` (frames at `rate_hz`), or
+/// why the movement does not determine it.
 pub(super) fn ankle_offset(
     window: &StillWindow,
     movement: &[SensorFrame],
     shank: Segment,
     foot: Segment,
+    rate_hz: f64,
 ) -> Result<Offset, Unobserved> {
     OffsetStats::gravity(
-        &stretches(movement, shank, foot),
+        &stretches(movement, shank, foot, rate_hz),
         &gravity_priors(window, shank, foot),
     )
 }

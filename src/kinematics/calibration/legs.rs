@@ -162,6 +162,7 @@ pub(super) struct LegsFit {
 pub(super) fn fit_legs(
     window: &StillWindow,
     movement: &[SensorFrame],
+    rate_hz: f64,
 ) -> Result<LegsFit, CalibrationError> {
     let mut sensor_heading = [0.0; 7];
     let mut warnings = Vec::new();
@@ -187,7 +188,7 @@ pub(super) fn fit_legs(
         let (fit, axes) = knee_fit(window, movement, side, knee);
         // The ankle's offset, where the movement shows the knee's (planar
         // movement shows neither).
-        let ankle = match observed.map(|_| ankle_offset(window, movement, shank, foot)) {
+        let ankle = match observed.map(|_| ankle_offset(window, movement, shank, foot, rate_hz)) {
             Some(Ok(found)) => Some(found.delta),
             Some(Err(why)) => {
                 warnings.push((false, format!(
@@ -213,6 +214,10 @@ pub(super) fn fit_legs(
         }
         if fit.used {
             legs.push((side, axes[0] + axes[1], observed.is_some()));
+        } else if observed.is_some() {
+            // Too few cycles to trust its fit: its offset is not known
+            // either (walking.rs's warning names the knee).
+            undetermined[knee_joint.index()] = true;
         }
         fit
     });
@@ -271,6 +276,21 @@ pub(super) fn link_legs(
         .collect();
     // The pelvis at the N-pose for that heading, and each segment there.
     let b0 = body_frame(declared.unwrap_or_else(|| az(&own)));
+    let mut undetermined = undetermined;
+    if declared.is_some() {
+        // A leg whose knee is not used cannot be linked through its hip:
+        // its heading against the pelvis sensor's is not known.
+        for side in [Side::Left, Side::Right] {
+            if !legs.iter().any(|l| l.0 == side) {
+                let hip = Joint::new(side, JointKind::Hip);
+                undetermined[hip.index()] = true;
+                warnings.push(format!(
+                    "the {} leg cannot be linked to the pelvis (its knee is not used): the {hip}'s heading offset is UNDETERMINED, its sensors' headings trusted",
+                    side.name()
+                ));
+            }
+        }
+    }
     let mut h = Vector3::zeros();
     for (side, leg_h, shows_offsets) in legs {
         let [thigh, shank, foot] = leg(side);

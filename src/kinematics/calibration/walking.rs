@@ -149,7 +149,7 @@ pub(super) fn walking(
     if let (LegHeadings::Independent, Err(e)) = (options.leg_headings, &declared) {
         return Err(e.clone());
     }
-    let fit = fit_legs(&window, movement).map(|legs| match options.leg_headings {
+    let fit = fit_legs(&window, movement, options.rate_hz).map(|legs| match options.leg_headings {
         LegHeadings::Trusted => link_legs(legs, &window, movement, None, &offsets),
         LegHeadings::Independent => {
             link_legs(legs, &window, movement, declared.clone().ok(), &offsets)
@@ -182,7 +182,7 @@ pub(super) fn walking(
             }
             for k in knees.iter().filter(|k| !k.used) {
                 window.warnings.push(format!(
-                    "the {} knee moved too little to calibrate from ({} cycles past {CYCLE_FLEXION_DEG}°, excitation {:.3}); the heading comes from the other knee",
+                    "the {} knee moved too little to calibrate from ({} cycles past {CYCLE_FLEXION_DEG}°, excitation {:.3}); the heading comes from the other knee, and its heading offset is UNDETERMINED",
                     k.side.name(), k.cycles, k.excitation
                 ));
             }
@@ -259,7 +259,7 @@ mod tests {
         let mut rng = Rng::new(seed);
         let mounts = SEGMENTS.map(|_| rng.rotation());
         let mut frames = Vec::new();
-        for i in 0..400 {
+        for i in 0..1000 {
             let t = i as f64 / 60.0;
             let moving = i >= 100;
             let flex = |phase: f64| {
@@ -353,9 +353,15 @@ mod tests {
             let window = still_means(&frames[..100], &options()).unwrap();
             let movement = &frames[100..];
             let svd = heading_offset(movement, Segment::RightThigh, Segment::RightShank).unwrap();
-            let gravity = ankle_offset(&window, movement, Segment::RightThigh, Segment::RightShank)
-                .unwrap()
-                .delta;
+            let gravity = ankle_offset(
+                &window,
+                movement,
+                Segment::RightThigh,
+                Segment::RightShank,
+                60.0,
+            )
+            .unwrap()
+            .delta;
             for (name, d) in [("svd", svd), ("gravity", gravity)] {
                 assert!(wrap(d + offset).abs() < 1e-6, "{name}: {d} for {offset}");
             }

@@ -121,6 +121,8 @@ pub struct HeadingTracker {
     /// Each segment's orientation in G at the N-pose (`B0 ⊗ P`).
     npose_frames: [Quat; 7],
     remounted: bool,
+    /// An offset the calibration lacked was found.
+    refined: bool,
     /// Segment Z in sensor coordinates, per segment.
     z: [Vector3<f64>; 7],
     /// Per joint: the search for an undetermined ankle's offset.
@@ -165,6 +167,7 @@ impl HeadingTracker {
             mounts: *sensor_to_segment,
             npose_frames: *npose_frames,
             remounted: false,
+            refined: false,
             finders: model
                 .undetermined
                 .map(|u| u.and_then(|u| u.priors).map(|p| Box::new(Finder::new(p)))),
@@ -222,6 +225,12 @@ impl HeadingTracker {
         self.mounts[ci] * (b.inverse() * elementary(Axis::Z, -change) * b)
     }
 
+    /// The heading model and `q_SB` as this stream has refined them, once
+    /// it has found an offset the calibration lacked; `None` before.
+    pub fn refined(&self) -> Option<(HeadingModel, [Quat; 7])> {
+        self.refined.then_some((self.model, self.mounts))
+    }
+
     /// Joint `j`'s offset is `delta` (radians) from now on: its child
     /// sensor's heading turns to it, and its segment frame, set at the
     /// N-pose with the provisional heading, with it (`q_SB ⊗ B⁻¹ q_z(−Δ) B`,
@@ -235,6 +244,8 @@ impl HeadingTracker {
         self.mounts[ci] = self.turned_mount(ci, change);
         self.z[ci] = self.mounts[ci] * Vector3::z();
         self.remounted = true;
+        self.refined = true;
+        self.model.undetermined[j.index()] = None;
         self.finders[j.index()] = None;
         let track = &mut self.tracks[j.index()];
         track.undetermined = false;

@@ -199,3 +199,59 @@ fn six_d_accuracy_degrades_with_noise_without_a_cliff() {
         );
     }
 }
+
+/// Offline, an ankle the calibration could not see (three seconds of
+/// walking, too few stretches of two) and the stream found later is
+/// solved with its offset from the first frame on (within two sensors'
+/// noise floor + 0.5° on a leg whose knee calibrated); the knee that
+/// flexed too little and its hip (6-D: the leg cannot be linked) are
+/// flagged, and nothing off by more than 3° goes unflagged.
+#[test]
+fn offline_an_ankle_found_later_is_solved_with_it_from_the_start() {
+    for seed in 1..=3 {
+        let opt = SimOptions {
+            duration_s: 120.0,
+            noise_rms_deg: NOISE_RMS_DEG,
+            mag_offset_deg: 180.0,
+            seed,
+            ..SimOptions::default()
+        };
+        let sim = simulate(&opt);
+        let (window, options) =
+            walking_window(&sim.recording, NPOSE_S, 3.0, &CalibrationOptions::default());
+        let (cal, got) = solve_recording(&sim.recording, window, &options).unwrap();
+        let at = cal.walking.as_ref().unwrap().heading.at_calibration();
+        let flagged: Vec<String> = Joint::ALL
+            .iter()
+            .filter(|j| at[j.index()].state == HeadingState::Undetermined)
+            .map(|j| j.name())
+            .collect();
+        eprintln!("seed {seed}: UNDETERMINED at calibration {flagged:?}");
+        for c in gaitq::analysis::compare(&sim.truth, &got, 1) {
+            let joint = Joint::ALL
+                .iter()
+                .find(|j| c.column.starts_with(&j.name()))
+                .unwrap()
+                .name();
+            eprintln!("  {}: {:.2}°", c.column, c.rmse);
+            let side = &joint[..joint.find('_').unwrap()];
+            let knee_flagged = flagged.contains(&format!("{side}_knee"));
+            if joint.ends_with("ankle") && !knee_flagged {
+                // Found while streaming, solved with it from the start.
+                assert!(c.rmse <= 1.32, "seed {seed}: {} {:.2}°", c.column, c.rmse);
+            } else if c.rmse > 3.0 {
+                // Three seconds of walking fit the rest less well; what is
+                // wrong by more than 3° is flagged.
+                assert!(
+                    flagged.contains(&joint),
+                    "seed {seed}: {} {:.2}° from an unflagged joint",
+                    c.column,
+                    c.rmse
+                );
+            }
+        }
+        for ankle in [Side::Left, Side::Right].map(|s| Joint::new(s, JointKind::Ankle)) {
+            assert!(flagged.contains(&ankle.name()), "seed {seed}: {flagged:?}");
+        }
+    }
+}
