@@ -396,14 +396,15 @@ mod tests {
     /// of 5 s over a minute (the calibration's longest movement); the
     /// parent rolls by `roll_amplitude` (radians) about its
     /// forward axis, which tilts the hinge. Returns the stretches, the true axes in each
-    /// sensor's coordinates, and the N-pose up directions.
+    /// sensor's coordinates, and the priors (the N-pose up directions and
+    /// the noise).
     fn hinge(
         offset: f64,
         rms_deg: f64,
         roll_amplitude: f64,
         wobble: f64,
         seed: u64,
-    ) -> (Vec<OffsetStats>, [Vector3<f64>; 2], [Vector3<f64>; 2]) {
+    ) -> (Vec<OffsetStats>, [Vector3<f64>; 2], OffsetPriors) {
         let mut rng = Rng::new(seed);
         let (mp, mc) = (rng.rotation(), rng.rotation());
         let sigma = rms_deg.to_radians() / 3f64.sqrt();
@@ -430,11 +431,11 @@ mod tests {
             stretches[i / 300].add(&qp, &qc);
         }
         let up = |m: &Quat| (b0 * m.inverse()).inverse() * Vector3::z();
-        (
-            stretches,
-            [mp * Vector3::z(), mc * Vector3::z()],
-            [up(&mp), up(&mc)],
-        )
+        let priors = OffsetPriors {
+            npose_up: [up(&mp), up(&mc)],
+            noise: [rms_deg.to_radians().powi(2) / 3.0; 2],
+        };
+        (stretches, [mp * Vector3::z(), mc * Vector3::z()], priors)
     }
 
     #[test]
@@ -443,12 +444,7 @@ mod tests {
             let offset = wrap_pi(seed as f64 * 0.83 - 3.0);
             for rms in [0.0, 0.5, 1.0, 1.5, 2.0, 2.5, 3.0] {
                 // Gait tilts a shank's axis by about 10° either side.
-                let (stretches, axes, up) = hinge(offset, rms, 0.25, 0.0, seed);
-                let var = (rms.to_radians()).powi(2) / 3.0;
-                let priors = OffsetPriors {
-                    npose_up: up,
-                    noise: [var; 2],
-                };
+                let (stretches, axes, priors) = hinge(offset, rms, 0.25, 0.0, seed);
                 let got = OffsetStats::gravity(&stretches, &priors)
                     .unwrap_or_else(|e| panic!("seed {seed}, {rms}°: {e}"));
                 let err = wrap_pi(got.delta - offset).to_degrees().abs();
@@ -478,11 +474,7 @@ mod tests {
         // u·j = 0 on both sides for either sign of each axis: the offset
         // and the offset + 180° fit alike.
         for seed in 1..=4 {
-            let (stretches, _, up) = hinge(1.0, 1.0, 0.0, 0.0, seed);
-            let priors = OffsetPriors {
-                npose_up: up,
-                noise: [1f64.to_radians().powi(2) / 3.0; 2],
-            };
+            let (stretches, _, priors) = hinge(1.0, 1.0, 0.0, 0.0, seed);
             let got = OffsetStats::gravity(&stretches, &priors);
             assert!(
                 matches!(got, Err(Unobserved::AxisLevel { .. })),
@@ -496,11 +488,7 @@ mod tests {
         // The child also turns ±12° about its forward axis, out of phase
         // with flexion: no hinge fits.
         for seed in 1..=4 {
-            let (stretches, _, up) = hinge(1.0, 1.0, 0.25, 0.21, seed);
-            let priors = OffsetPriors {
-                npose_up: up,
-                noise: [1f64.to_radians().powi(2) / 3.0; 2],
-            };
+            let (stretches, _, priors) = hinge(1.0, 1.0, 0.25, 0.21, seed);
             let got = OffsetStats::gravity(&stretches, &priors);
             assert!(
                 matches!(got, Err(Unobserved::NotAHinge { residual_deg }) if residual_deg > MAX_RESIDUAL_DEG),

@@ -31,6 +31,7 @@ pub use model::{HeadingModel, HeadingSettings, HeadingState, JointHeading, Undet
 
 use super::Quat;
 use super::angles::SensorFrame;
+use super::joint_offset::OffsetStats;
 pub use super::rotation::wrap_pi;
 use super::rotation::{Axis, elementary};
 use super::skeleton::Joint;
@@ -64,8 +65,6 @@ struct Track {
     seen_s: f64,
     disagree_s: f64,
     out: JointHeading,
-    /// The offset is not known ([`HeadingState::Undetermined`]).
-    undetermined: bool,
     /// Found in an earlier stream of a resumed session: the anchor is
     /// taken from this stream's first seconds.
     anchor_pending: bool,
@@ -156,8 +155,7 @@ impl HeadingTracker {
             t.out.offset_deg = (model.sensor_heading_rad[j.child().index()]
                 - model.sensor_heading_rad[j.parent().index()])
             .to_degrees();
-            t.undetermined = model.undetermined[j.index()].is_some();
-            if t.undetermined {
+            if model.undetermined[j.index()].is_some() {
                 t.out.state = HeadingState::Undetermined;
             }
         }
@@ -204,7 +202,9 @@ impl HeadingTracker {
             }
             // An ankle an earlier stream found: at its offset then, with
             // the anchor from this stream's first seconds.
-            if track.undetermined && was.state != HeadingState::Undetermined {
+            if self.model.undetermined[j.index()].is_some()
+                && was.state != HeadingState::Undetermined
+            {
                 self.found(j, was.offset_deg.to_radians(), None);
             }
         }
@@ -234,21 +234,21 @@ impl HeadingTracker {
     /// Joint `j`'s offset is `delta` (radians) from now on: its child
     /// sensor's heading turns to it, and its segment frame, set at the
     /// N-pose with the provisional heading, with it (`q_SB ⊗ B⁻¹ q_z(−Δ) B`,
-    /// `B` the segment at the N-pose). `anchor`: the mean constraint with
-    /// the new axes over the movement that found it; `None` takes it from
-    /// the next seconds.
-    fn found(&mut self, j: Joint, delta: f64, anchor: Option<(f64, f64)>) {
-        let ci = j.child().index();
+    /// `B` the segment at the N-pose). The anchor is the mean constraint
+    /// with the new axes over `movement`, the sums that found it; without
+    /// them, it is taken from the next seconds.
+    fn found(&mut self, j: Joint, delta: f64, movement: Option<&OffsetStats>) {
+        let (pi, ci) = (j.parent().index(), j.child().index());
         let change = wrap_pi(delta - self.model.calibrated_rad(j));
         self.model.sensor_heading_rad[ci] += change;
         self.mounts[ci] = self.turned_mount(ci, change);
         self.z[ci] = self.mounts[ci] * Vector3::z();
+        let anchor = movement.map(|m| m.constraint_mean(&self.z[pi], &self.z[ci]));
         self.remounted = true;
         self.refined = true;
         self.model.undetermined[j.index()] = None;
         self.finders[j.index()] = None;
         let track = &mut self.tracks[j.index()];
-        track.undetermined = false;
         track.disagree_s = 0.0;
         track.out.offset_deg = wrap_pi(delta).to_degrees();
         match anchor {
@@ -339,17 +339,13 @@ impl HeadingTracker {
         for j in Joint::ALL {
             let found = self.finders[j.index()].as_mut().and_then(|f| f.try_find());
             if let Some((offset, stats)) = found {
-                let (pi, ci) = (j.parent().index(), j.child().index());
-                // The child's segment Z once its frame turns to the offset.
-                let change = wrap_pi(offset.delta - self.model.calibrated_rad(j));
-                let zc = self.turned_mount(ci, change) * Vector3::z();
-                let anchor = stats.constraint_mean(&self.z[pi], &zc);
-                self.found(j, offset.delta, Some(anchor));
+                self.found(j, offset.delta, Some(&stats));
             }
         }
         let mut heading = self.model.sensor_heading_rad;
         for j in Joint::ALL {
             let moving = self.probes.moving(j, st.still_deg_per_s);
+            let undetermined = self.model.undetermined[j.index()].is_some();
             let track = &mut self.tracks[j.index()];
             let (pi, ci) = (j.parent().index(), j.child().index());
             let rating = track.w2.sqrt();
@@ -376,8 +372,8 @@ impl HeadingTracker {
             };
             heading[ci] = heading[pi] + delta;
             track.out.offset_deg = wrap_pi(delta).to_degrees();
-            track.out.rating = if track.undetermined { 0.0 } else { rating };
-            track.out.state = if track.undetermined {
+            track.out.rating = if undetermined { 0.0 } else { rating };
+            track.out.state = if undetermined {
                 HeadingState::Undetermined
             } else if !moving || rating < st.rating_min {
                 HeadingState::Frozen

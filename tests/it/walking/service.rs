@@ -2,6 +2,28 @@
 //! the 6-D link, and a resumed session's heading correction.
 use super::*;
 
+/// The calibration as stored: its walking fit as `Calibrate` returned it.
+async fn assert_stored_as_returned(app: &TestApp, cal: &pb::Calibration) {
+    let stored = app
+        .client
+        .clone()
+        .get_calibration(pb::GetCalibrationRequest {
+            calibration_id: cal.calibration_id.clone(),
+        })
+        .await
+        .unwrap()
+        .into_inner();
+    assert_eq!(stored.walking, cal.walking);
+}
+
+/// Every frame of `rec` in batches of 200.
+fn in_batches_of_200(rec: &gaitq::model::Recording) -> Vec<Vec<pb::ImuFrame>> {
+    imu_frames(rec, 0..rec.len())
+        .chunks(200)
+        .map(<[_]>::to_vec)
+        .collect()
+}
+
 /// A walking calibration and a ten-minute session with drifting, stepping
 /// magnetometers through the service give the offline pipeline's angles
 /// (the wire carries f32 quaternions: within 1e-3°), and the batches
@@ -40,10 +62,7 @@ async fn a_walking_session_through_the_service_equals_offline(b: Backend) {
     );
     assert!((cal.heading_deg - offline_cal.heading_rad.to_degrees()).abs() < 1e-3);
 
-    let batches: Vec<Vec<pb::ImuFrame>> = imu_frames(rec, 0..rec.len())
-        .chunks(200)
-        .map(<[_]>::to_vec)
-        .collect();
+    let batches = in_batches_of_200(rec);
     let (out, summary) = run_session(&app, session_start("p-walk"), batches)
         .await
         .unwrap();
@@ -153,16 +172,7 @@ async fn a_six_d_calibration_links_the_legs_and_says_so(b: Backend) {
         cal.warnings
     );
     assert!((cal.heading_deg - offline.heading_rad.to_degrees()).abs() < 1e-3);
-    let stored = app
-        .client
-        .clone()
-        .get_calibration(pb::GetCalibrationRequest {
-            calibration_id: cal.calibration_id.clone(),
-        })
-        .await
-        .unwrap()
-        .into_inner();
-    assert_eq!(stored.walking, cal.walking);
+    assert_stored_as_returned(&app, &cal).await;
     app.finish().await;
 }
 
@@ -315,21 +325,9 @@ async fn undetermined_joints_are_said_on_the_wire_and_in_the_summary(b: Backend)
             );
         }
     }
-    let stored = app
-        .client
-        .clone()
-        .get_calibration(pb::GetCalibrationRequest {
-            calibration_id: cal.calibration_id.clone(),
-        })
-        .await
-        .unwrap()
-        .into_inner();
-    assert_eq!(stored.walking, cal.walking);
+    assert_stored_as_returned(&app, &cal).await;
     // 20 s of the same sit-to-stands: the tracker finds nothing.
-    let batches: Vec<Vec<pb::ImuFrame>> = imu_frames(rec, 0..rec.len())
-        .chunks(200)
-        .map(<[_]>::to_vec)
-        .collect();
+    let batches = in_batches_of_200(rec);
     let (out, summary) = run_session(&app, session_start("p-undetermined"), batches)
         .await
         .unwrap();
