@@ -264,11 +264,12 @@ pub(super) fn link_legs(
         warnings,
         own,
         undetermined,
-        ..
+        offsets_deg,
     } = fit;
-    // The warnings that hold only if the legs are trusted are those that
-    // their sensors disagree.
-    let sensors_disagree = declared.is_none() && warnings.iter().any(|w| w.0);
+    let sensors_disagree = declared.is_none()
+        && offsets_deg
+            .iter()
+            .any(|o| o.2.abs() > WARN_DISAGREEMENT_DEG);
     let mut warnings: Vec<String> = warnings
         .into_iter()
         .filter(|(trusted_only, _)| declared.is_none() || !trusted_only)
