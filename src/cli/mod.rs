@@ -20,6 +20,7 @@ mod simulate;
 mod validate;
 mod validate_sweep;
 mod validate_walking;
+mod watch;
 
 use clap::{Parser, Subcommand};
 use std::process::ExitCode;
@@ -63,6 +64,8 @@ enum Command {
     Audit(audit::AuditCommand),
     /// Write a throwaway CA, certificates, a JWKS and tokens for trying a secured server.
     DevCredentials(dev_credentials::DevCredentialsArgs),
+    /// Follow a session live: each joint's angles, counts, heading states (until it ends).
+    Watch(watch::WatchArgs),
     /// Ask a server's health service whether it serves (exit 0 only if it does).
     Health(health::HealthArgs),
 }
@@ -99,6 +102,7 @@ pub fn main() -> ExitCode {
         Command::Audit(cmd) => audit::audit(cmd),
         Command::DevCredentials(args) => dev_credentials::dev_credentials(args),
         Command::Health(args) => health::health(args),
+        Command::Watch(args) => watch::watch(args),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

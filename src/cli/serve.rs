@@ -119,6 +119,8 @@ pub fn serve(args: ServeArgs) -> Result<()> {
         checkpoint_interval: seconds(args.checkpoint_seconds, "checkpoint-seconds")?,
         checkpoint_frames: args.checkpoint_frames.max(1),
         max_unsaved_frames: args.max_unsaved_frames,
+        advertise_addr: args.advertise_addr.clone(),
+        watch_resume_wait: seconds(args.watch_resume_wait_seconds, "watch-resume-wait-seconds")?,
         max_connection_age: args
             .max_connection_age
             .map(|s| seconds(s, "max-connection-age"))
@@ -274,6 +276,16 @@ fn resolved(a: &ServeArgs) -> String {
     line("checkpoint_seconds", a.checkpoint_seconds.to_string());
     line("checkpoint_frames", a.checkpoint_frames.to_string());
     line("max_unsaved_frames", a.max_unsaved_frames.to_string());
+    line(
+        "advertise_addr",
+        a.advertise_addr
+            .as_ref()
+            .map_or("# --listen".to_owned(), |v| format!("{v:?}")),
+    );
+    line(
+        "watch_resume_wait_seconds",
+        a.watch_resume_wait_seconds.to_string(),
+    );
     line(
         "server_id",
         a.server_id

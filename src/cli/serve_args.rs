@@ -44,6 +44,12 @@ pub struct ServeArgs {
     /// While the database fails, streams go on until this many of their frames are unsaved.
     #[arg(long, env = "GAITQ_MAX_UNSAVED_FRAMES", default_value_t = 30_000)]
     pub max_unsaved_frames: usize,
+    /// Seconds a watcher of an interrupted session waits for it to be resumed before it gets the summary.
+    #[arg(long, env = "GAITQ_WATCH_RESUME_WAIT_SECONDS", default_value_t = 60.0)]
+    pub watch_resume_wait_seconds: f64,
+    /// The address other servers reach this one at, to relay watches of its sessions (default: --listen; in Kubernetes the pod's IP and port).
+    #[arg(long, env = "GAITQ_ADVERTISE_ADDR", value_name = "HOST:PORT")]
+    pub advertise_addr: Option<String>,
     /// This server's id, which holds its sessions' leases (default: host name and port).
     #[arg(long, env = "GAITQ_SERVER_ID")]
     pub server_id: Option<String>,

@@ -60,10 +60,17 @@ impl Drop for Registered {
 }
 
 /// Renews the leases of the live sessions three times per lease period,
-/// so that an idle stream (no frames, so no checkpoints) keeps its session.
-pub(super) async fn renew_leases(store: Store, live: LiveSet) {
+/// so that an idle stream (no frames, so no checkpoints) keeps its session;
+/// and says where this server is (`advertise`), so that others can relay
+/// watches of its sessions.
+pub(super) async fn renew_leases(store: Store, live: LiveSet, advertise: Option<String>) {
     let period = store.lease().duration / 3;
     loop {
+        if let Some(a) = &advertise
+            && let Err(e) = store.heartbeat(a).await
+        {
+            warn!(error = %e, "this server's address was not saved");
+        }
         tokio::time::sleep(period).await;
         let ids = live.ids();
         if ids.is_empty() {

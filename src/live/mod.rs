@@ -4,10 +4,13 @@
 //! figures. The transport decides when a session ends; this decides what
 //! is saved. Above the storage; no protobuf.
 
+mod decimate;
+mod figures;
 mod lease;
 pub mod open;
+pub mod tap;
+pub mod watch;
 
-use crate::kinematics::gait::SessionFigures;
 use crate::kinematics::{FrameAngles, StreamSolver};
 use crate::session::{FrameOutcome, RawFrame, SessionRecord, SessionStatus};
 use crate::storage::{
@@ -16,15 +19,13 @@ use crate::storage::{
 };
 use crate::sys::clock::now_us;
 use crate::sys::metrics::Metrics;
+use figures::{MAX_ANALYSIS_FRAMES, session_figures};
 use lease::{LiveSet, Registered, Renewer, renew_leases};
 use std::sync::Arc;
 use std::time::{Duration, Instant};
+use tap::{Counts, Phase, Publisher, Taps};
 use tokio::sync::Semaphore;
 use tracing::{Span, info, warn};
-
-/// The gait figures cover at most the last this many frames of a session
-/// (an hour at 100 Hz), which bounds the memory and time they take.
-const MAX_ANALYSIS_FRAMES: usize = 360_000;
 
 /// What every live session of a server shares: the checkpoint writer and
 /// the turns for computing the figures of ending sessions.
@@ -38,6 +39,8 @@ pub struct Sessions {
     /// One turn per core for the gait figures of ending sessions.
     figures: Arc<Semaphore>,
     limits: Limits,
+    /// What this server's sessions show their watchers.
+    taps: Taps,
 }
 
 /// When a live session checkpoints, and how much it may hold unsaved.
@@ -66,21 +69,37 @@ impl Default for Limits {
 
 impl Sessions {
     /// Must run inside a Tokio runtime: it starts the checkpoint writer on
-    /// `store`'s database.
-    pub fn start(store: Store, metrics: Arc<Metrics>, limits: Limits) -> Sessions {
+    /// `store`'s database, and the task that renews leases and says where
+    /// this server is (`advertise`: its address for other servers).
+    pub fn start(
+        store: Store,
+        metrics: Arc<Metrics>,
+        limits: Limits,
+        advertise: Option<String>,
+    ) -> Sessions {
         // Sessions spread their checkpoints over the interval, so a round
         // gathers about a twentieth of the open sessions.
         let linger = (limits.checkpoint_every / 20).min(Duration::from_millis(250));
         let cores = std::thread::available_parallelism().map_or(1, usize::from);
         let live = LiveSet::default();
-        let renewer = Renewer(tokio::spawn(renew_leases(store.clone(), live.clone())));
+        let renewer = Renewer(tokio::spawn(renew_leases(
+            store.clone(),
+            live.clone(),
+            advertise,
+        )));
         Sessions {
             _renewer: Arc::new(renewer),
             live,
             checkpoints: CheckpointWriter::spawn(store, linger, metrics),
             figures: Arc::new(Semaphore::new(cores)),
             limits,
+            taps: Taps::default(),
         }
+    }
+
+    /// The taps of the sessions streaming (or watched) here.
+    pub fn taps(&self) -> &Taps {
+        &self.taps
     }
 
     /// A live session over `record`, saved in `store` (the caller's
@@ -103,8 +122,14 @@ impl Sessions {
         // Whatever was accepted before (a resumed session) is stored.
         let durable_seq = record.state.gate.seen().last().unwrap_or(0);
         let registered = Registered::new(&self.live, &record.session_id);
+        // A session resumed here keeps the tap its watchers wait on.
+        let tap = self
+            .taps
+            .attach(store.tenant(), &record.session_id, || Phase::Live);
+        tap.lock().phase = Phase::Live;
         Live {
             _registered: registered,
+            publisher: Publisher::new(tap),
             durable_seq,
             in_flight_upto: durable_seq,
             shared: self.clone(),
@@ -140,6 +165,7 @@ pub struct Live {
     checkpoint: Option<PendingCheckpoint>,
     last_checkpoint: Instant,
     next_checkpoint: Duration,
+    publisher: Publisher,
 }
 
 impl Live {
@@ -168,8 +194,9 @@ impl Live {
     pub fn ingest(&mut self, raw: &RawFrame) -> Ingested {
         match self.record.state.ingest(&mut self.solver, raw) {
             FrameOutcome::Angles(a, segments) => {
-                self.pending
-                    .push(StoredFrame::new(raw.seq, raw.timestamp_us, &a, &segments));
+                let frame = StoredFrame::new(raw.seq, raw.timestamp_us, &a, &segments);
+                self.pending.push(frame);
+                self.publisher.push(frame);
                 Ingested::Angles(a)
             }
             FrameOutcome::Duplicate => Ingested::Duplicate,
@@ -177,10 +204,21 @@ impl Live {
         }
     }
 
-    /// Every joint's heading correction when it is news: the first time,
-    /// on a change of state, else once a second (walking calibrations only).
-    pub fn heading_report(&mut self) -> Option<[crate::kinematics::heading::JointHeading; 6]> {
-        self.solver.heading_report()
+    /// The end of a batch: its frames, the counts and the heading report
+    /// go to the session's watchers. Returns every joint's heading
+    /// correction when it is news: the first time, on a change of state,
+    /// else once a second (walking calibrations only).
+    pub fn end_batch(&mut self) -> Option<[crate::kinematics::heading::JointHeading; 6]> {
+        let heading = self.solver.heading_report();
+        let s = &self.record.state;
+        let counts = Counts {
+            accepted: s.accepted,
+            rejected: s.rejected,
+            duplicate: s.duplicate,
+        };
+        self.publisher
+            .publish(counts, heading.as_ref(), self.durable_seq);
+        heading
     }
 
     /// Every accepted frame up to this seq is committed to the database.
@@ -323,6 +361,7 @@ impl Live {
         }
         let s = &self.record.state;
         info!(parent: &self.span, status = status.as_str(), accepted = s.accepted, rejected = s.rejected, duplicate = s.duplicate, "session saved");
+        self.publisher.end(status, self.record.clone());
         Ok(self.record)
     }
 }
@@ -351,22 +390,4 @@ fn spread(id: &str) -> f64 {
     use std::hash::{BuildHasher, BuildHasherDefault, DefaultHasher};
     let h = BuildHasherDefault::<DefaultHasher>::default().hash_one(id);
     (h >> 11) as f64 / (1u64 << 53) as f64
-}
-
-/// The session's gait figures, or repetitions, from its frames.
-fn session_figures(frames: &[StoredFrame]) -> Option<SessionFigures> {
-    let times: Vec<f64> = frames.iter().map(|f| f.timestamp_us as f64 / 1e6).collect();
-    if times.windows(2).any(|w| w[1] <= w[0]) {
-        // Time stamps that do not increase cannot give durations.
-        return None;
-    }
-    let angles: Vec<FrameAngles> = frames.iter().map(StoredFrame::angles).collect();
-    let (left, right): (Vec<_>, Vec<_>) = frames
-        .iter()
-        .map(|f| {
-            let [l, r] = f.shanks();
-            (l, r)
-        })
-        .unzip();
-    SessionFigures::of(&times, [&left, &right], &angles)
 }

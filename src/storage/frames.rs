@@ -123,6 +123,48 @@ impl Store {
         self.load_frames_tail(session_id, usize::MAX).await
     }
 
+    /// The stored frames with `from_seq <= seq < before_seq` of the one
+    /// chunk that holds `from_seq` (or the first chunk after it), in `seq`
+    /// order: a page of at most one chunk (`checkpoint_frames`). Empty
+    /// when no stored frame is in the range.
+    pub async fn load_frames_from(
+        &self,
+        session_id: &str,
+        from_seq: u64,
+        before_seq: u64,
+    ) -> Result<Vec<StoredFrame>> {
+        let from = i64::try_from(from_seq).unwrap_or(i64::MAX);
+        let row = sqlx::query(
+            "SELECT data FROM session_frames WHERE tenant_id = $1 AND session_id = $2 AND first_seq >= \
+             COALESCE((SELECT MAX(first_seq) FROM session_frames WHERE tenant_id = $1 AND session_id = $2 \
+             AND first_seq <= $3), $3) ORDER BY first_seq LIMIT 2",
+        )
+        .bind(&self.tenant)
+        .bind(session_id)
+        .bind(from)
+        .fetch_all(&self.pool)
+        .await?;
+        let mut out = Vec::new();
+        // The chunk holding `from_seq` may end before it: then the next.
+        for r in row {
+            let data: Vec<u8> = r.try_get(0)?;
+            let frames = StoredFrame::decode_all(&data).ok_or_else(|| StorageError::Corrupt {
+                what: "session frames",
+                id: session_id.to_owned(),
+                reason: format!("{} bytes is not a whole number of frames", data.len()),
+            })?;
+            out.extend(
+                frames
+                    .into_iter()
+                    .filter(|f| f.seq >= from_seq && f.seq < before_seq),
+            );
+            if !out.is_empty() {
+                break;
+            }
+        }
+        Ok(out)
+    }
+
     /// The last whole chunks of a session holding at least `at_least`
     /// frames (all of them if fewer), in `seq` order.
     pub async fn load_frames_tail(

@@ -30,6 +30,7 @@ const SQLITE: Files = files!("sqlite":
     "0002_session_frames.sql",
     "0003_audit_events.sql",
     "0004_session_leases.sql",
+    "0005_servers.sql",
 );
 
 const POSTGRES: Files = files!("postgres":
@@ -37,6 +38,7 @@ const POSTGRES: Files = files!("postgres":
     "0002_session_frames.sql",
     "0003_audit_events.sql",
     "0004_session_leases.sql",
+    "0005_servers.sql",
 );
 
 /// The migrator of `backend`'s migrations.

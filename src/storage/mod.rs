@@ -12,6 +12,7 @@ mod frames;
 mod migrations;
 mod patients;
 mod records;
+mod servers;
 mod sessions;
 mod url;
 

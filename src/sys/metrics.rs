@@ -66,6 +66,18 @@ pub struct Metrics {
     pub storage_errors: Family<Operation, Counter>,
     /// Calls refused before they got in, by reason.
     pub auth_refusals: Family<RefusalReason, Counter>,
+    /// `WatchSession` calls streaming now.
+    pub watchers_open: Gauge,
+    /// Frames sent to watchers, and frames they skipped by falling behind.
+    pub watch_frames_sent: Counter,
+    pub watch_frames_skipped: Counter,
+    /// Watchers ended because their stream did not drain.
+    pub watchers_too_slow: Counter,
+    /// Frames in watchers' queues, made and not yet taken by the
+    /// transport: bounded per watcher, however slow it reads.
+    pub watch_queued_frames: Gauge,
+    /// Watches of sessions on other servers relayed here (one per session).
+    pub relays_open: Gauge,
 }
 
 impl Default for Metrics {
@@ -89,6 +101,11 @@ impl Metrics {
         let durable_lag_frames = Histogram::new(exponential_buckets(1.0, 2.0, 20));
         let storage_errors = Family::<Operation, Counter>::default();
         let auth_refusals = Family::<RefusalReason, Counter>::default();
+        let watchers_open = Gauge::default();
+        let watch_frames = Family::<Outcome, Counter>::default();
+        let watchers_too_slow = Counter::default();
+        let watch_queued_frames = Gauge::default();
+        let relays_open = Gauge::default();
         let build = Family::<Build, Gauge>::default();
         build
             .get_or_create(&Build {
@@ -141,12 +158,45 @@ impl Metrics {
             "Calls refused before they got in, by reason",
             auth_refusals.clone(),
         );
+        registry.register(
+            "watchers_open",
+            "WatchSession calls streaming now",
+            watchers_open.clone(),
+        );
+        registry.register(
+            "watch_frames",
+            "Frames of watched sessions, sent or skipped by a watcher that fell behind",
+            watch_frames.clone(),
+        );
+        registry.register(
+            "watchers_too_slow",
+            "Watchers ended because their stream did not drain",
+            watchers_too_slow.clone(),
+        );
+        registry.register(
+            "watch_queued_frames",
+            "Frames in watchers' queues, not yet taken by the transport",
+            watch_queued_frames.clone(),
+        );
+        registry.register(
+            "relays_open",
+            "Watches of sessions on other servers relayed here, one per session",
+            relays_open.clone(),
+        );
         registry.register("build_info", "The build", build);
+        // Each guard is dropped before the next `get_or_create`.
         let result = |r: &'static str| frames.get_or_create(&Outcome { result: r }).clone();
+        let watched = |r: &'static str| watch_frames.get_or_create(&Outcome { result: r }).clone();
         Metrics {
             frames_accepted: result("accepted"),
             frames_rejected: result("rejected"),
             frames_duplicate: result("duplicate"),
+            watch_frames_sent: watched("sent"),
+            watch_frames_skipped: watched("skipped"),
+            watchers_open,
+            watchers_too_slow,
+            watch_queued_frames,
+            relays_open,
             registry,
             handled,
             handling_seconds,

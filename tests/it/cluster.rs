@@ -10,14 +10,16 @@ use gaitq::session::SessionStatus;
 use gaitq::storage::{DatabaseUrl, Store};
 use std::io::{BufRead, BufReader};
 use std::net::SocketAddr;
-use std::process::{Child, Command, Stdio};
+use std::process::{Child, Stdio};
 use std::sync::Arc;
 use std::sync::atomic::{AtomicUsize, Ordering};
 use std::time::Duration;
 
 const SESSIONS: usize = 30;
 
-fn start_server(url: &str, port: u16, id: &str) -> Child {
+/// A `gaitq serve` process on `url` (2-s leases, saves every 0.3 s),
+/// once it serves.
+pub(crate) fn start_server(url: &str, port: u16, id: &str) -> Child {
     let mut child = crate::process::command()
         .args(["serve", "--listen", &format!("127.0.0.1:{port}")])
         .args(["--database", url, "--server-id", id, "--lease-seconds", "2"])
@@ -95,14 +97,7 @@ async fn three_servers_one_killed_every_session_completes_on_the_others() {
     }
     tokio::time::sleep(Duration::from_secs(3)).await;
     let mut victim = servers[1].take().unwrap();
-    assert!(
-        Command::new("kill")
-            .args(["-KILL", &victim.id().to_string()])
-            .status()
-            .unwrap()
-            .success()
-    );
-    let _ = victim.wait();
+    crate::process::sigkill(&mut victim);
     let mut resumed = 0;
     while let Some(r) = tokio::time::timeout(Duration::from_secs(120), gateways.join_next())
         .await

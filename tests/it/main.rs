@@ -17,4 +17,5 @@ mod storage;
 mod tools;
 mod traces;
 mod walking;
+mod watch;
 mod web;

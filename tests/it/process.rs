@@ -31,3 +31,15 @@ pub fn free_port() -> u16 {
         .unwrap()
         .port()
 }
+
+/// Kills `child` with SIGKILL (no chance to clean up) and reaps it.
+pub fn sigkill(child: &mut std::process::Child) {
+    assert!(
+        Command::new("kill")
+            .args(["-KILL", &child.id().to_string()])
+            .status()
+            .unwrap()
+            .success()
+    );
+    let _ = child.wait();
+}

@@ -35,6 +35,14 @@ spec:
               valueFrom:
                 fieldRef:
                   fieldPath: metadata.name
+            # Where the other replicas reach this one, to relay watches of
+            # the sessions streaming here.
+            - name: POD_IP
+              valueFrom:
+                fieldRef:
+                  fieldPath: status.podIP
+            - name: GAITQ_ADVERTISE_ADDR
+              value: "$(POD_IP):50051"
             - name: GAITQ_DATABASE_URL
               valueFrom:
                 secretKeyRef:

@@ -16,6 +16,13 @@ spec:
       from:
         - namespaceSelector: {}
   egress:
+    # The other replicas' gRPC port: a watch relayed to a session's server.
+    - to:
+        - podSelector:
+            matchLabels:
+              app.kubernetes.io/component: server
+      ports:
+        - port: 50051
     - to:
         - podSelector:
             matchLabels:

@@ -46,12 +46,19 @@ pub enum Reason {
     MissingScope,
     /// The call's audit row could not be written, so it was not answered.
     AuditUnavailable,
+    /// A `seq` beyond the session's frames (`WatchSession.from_seq`).
+    SeqOutOfRange,
+    /// A watcher whose stream did not drain for 10 s was ended.
+    WatcherTooSlow,
+    /// The session streams on another server that this one cannot reach
+    /// now: retry (the `RetryInfo` says when).
+    OwnerUnreachable,
 }
 
 impl Reason {
     /// Every reason but the authentication refusals, which are
     /// [`Refusal::ALL`].
-    const PLAIN: [Reason; 15] = [
+    const PLAIN: [Reason; 18] = [
         Reason::InvalidField,
         Reason::StreamProtocol,
         Reason::PatientNotFound,
@@ -67,6 +74,9 @@ impl Reason {
         Reason::StorageUnavailable,
         Reason::MissingScope,
         Reason::AuditUnavailable,
+        Reason::SeqOutOfRange,
+        Reason::WatcherTooSlow,
+        Reason::OwnerUnreachable,
     ];
 
     /// The reason a status from a gaitq server carries; `None` for a
@@ -105,6 +115,9 @@ impl Reason {
             Reason::Unauthenticated(r) => r.as_str(),
             Reason::MissingScope => "MISSING_SCOPE",
             Reason::AuditUnavailable => "AUDIT_UNAVAILABLE",
+            Reason::SeqOutOfRange => "SEQ_OUT_OF_RANGE",
+            Reason::WatcherTooSlow => "WATCHER_TOO_SLOW",
+            Reason::OwnerUnreachable => "OWNER_UNREACHABLE",
         }
     }
 }

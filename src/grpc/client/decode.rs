@@ -1,36 +1,51 @@
 //! The client's decoders: wire messages into the client's own views.
 
-use super::views::{AngleRange, CalibrationInfo, GaitInfo, SessionInfo, SideGaitInfo};
+use super::views::{
+    AngleRange, CalibrationInfo, GaitInfo, HeadingInfo, SessionInfo, SideGaitInfo, WatchEvent,
+    WatchUpdateInfo,
+};
 use crate::grpc::api::convert;
 use crate::grpc::pb;
 use crate::kinematics::gait::SideEvents;
 use crate::kinematics::heading::{HeadingModel, Undetermined};
-use crate::kinematics::{FrameAngles, KneeFit, Side, WalkingFit};
+use crate::kinematics::{KneeFit, Side, WalkingFit};
 use crate::model::AngleSeries;
 
 /// Angle frames from the wire as an angle series (time from `timestamp_us`):
 /// the inverse of the server's `convert::angle_frame`.
 pub fn angle_series(frames: &[pb::AngleFrame]) -> AngleSeries {
-    let j = |a: &Option<pb::JointAngles>| {
-        a.as_ref()
-            .map(|a| [a.flexion, a.adduction, a.internal_rotation])
-    };
     AngleSeries {
         times: frames.iter().map(|f| f.timestamp_us as f64 / 1e6).collect(),
-        frames: frames
-            .iter()
-            .map(|f| FrameAngles {
-                joints: [
-                    j(&f.left_hip),
-                    j(&f.right_hip),
-                    j(&f.left_knee),
-                    j(&f.right_knee),
-                    j(&f.left_ankle),
-                    j(&f.right_ankle),
-                ],
-            })
-            .collect(),
+        frames: frames.iter().map(convert::wire_angles).collect(),
     }
+}
+
+/// A watcher's message as the client's view.
+pub fn watch_event(m: pb::WatchSessionResponse) -> Option<WatchEvent> {
+    Some(match m.msg? {
+        pb::watch_session_response::Msg::Update(u) => WatchEvent::Update(WatchUpdateInfo {
+            seqs: u.frames.iter().map(|f| f.seq).collect(),
+            angles: angle_series(&u.frames),
+            heading: u
+                .heading
+                .iter()
+                .map(|h| HeadingInfo {
+                    joint: h.joint.clone(),
+                    state: h.state().as_str_name().to_owned(),
+                    rating: h.rating,
+                    offset_deg: h.offset_deg,
+                })
+                .collect(),
+            frames_accepted: u.frames_accepted,
+            frames_rejected: u.frames_rejected,
+            frames_duplicate: u.frames_duplicate,
+            frames_skipped: u.frames_skipped,
+            status: convert::session_status(u.status).ok(),
+        }),
+        pb::watch_session_response::Msg::Summary(s) => {
+            WatchEvent::Summary(Box::new(session_info(&s)))
+        }
+    })
 }
 
 /// A wire session summary as the client's view.

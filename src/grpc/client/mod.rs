@@ -14,10 +14,13 @@ pub mod requests;
 mod views;
 
 pub use gateway::{ReplayOptions, ReplayOutcome, replay};
-pub use reads::{fetch_calibration, fetch_session, fetch_session_angles, health, stored_session};
+pub use reads::{
+    fetch_calibration, fetch_session, fetch_session_angles, health, stored_session, watch_session,
+};
 pub use requests::CalibrationRequest;
 pub use views::{
-    AngleRange, CalibrationInfo, GaitInfo, Rejected, SessionInfo, SideGaitInfo, status_name,
+    AngleRange, CalibrationInfo, GaitInfo, HeadingInfo, Rejected, SessionInfo, SideGaitInfo,
+    WatchEvent, WatchUpdateInfo, status_name,
 };
 
 use super::api::{MAX_MESSAGE_BYTES, install_crypto_provider};

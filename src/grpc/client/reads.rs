@@ -2,7 +2,9 @@
 //! all three together for its report.
 
 use super::decode;
-use super::{CalibrationInfo, Credentials, ReplayError, SessionInfo, connect, status_name};
+use super::{
+    CalibrationInfo, Credentials, ReplayError, SessionInfo, WatchEvent, connect, status_name,
+};
 use crate::grpc::pb;
 use crate::model::AngleSeries;
 use crate::report::CalibrationView;
@@ -43,6 +45,31 @@ pub async fn fetch_session_angles(
         frames.extend(b?.frames);
     }
     Ok(decode::angle_series(&frames))
+}
+
+/// A session's frames as they stream (see `WatchSession`): updates, then
+/// its summary. `None` for `max_rate_hz` asks for the server's default
+/// (30 Hz), for `from_seq` for a live session's last 2 s.
+pub async fn watch_session(
+    server: &str,
+    credentials: &Credentials,
+    session_id: &str,
+    max_rate_hz: Option<u32>,
+    from_seq: Option<u64>,
+) -> Result<impl tokio_stream::Stream<Item = Result<WatchEvent, ReplayError>>, ReplayError> {
+    let mut client = connect(server, credentials).await?;
+    let stream = client
+        .watch_session(pb::WatchSessionRequest {
+            session_id: session_id.to_owned(),
+            max_rate_hz,
+            from_seq,
+        })
+        .await?
+        .into_inner();
+    Ok(stream.filter_map(|m| match m {
+        Ok(m) => decode::watch_event(m).map(Ok),
+        Err(s) => Some(Err(ReplayError::from(s))),
+    }))
 }
 
 /// A stored calibration.

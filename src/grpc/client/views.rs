@@ -69,6 +69,41 @@ pub struct SessionInfo {
     pub repetitions: Option<(String, u32)>,
 }
 
+/// One joint's heading correction, as a watcher is told it.
+#[derive(Clone, Debug, PartialEq)]
+pub struct HeadingInfo {
+    /// `left_hip`, …
+    pub joint: String,
+    /// `TRACKING`, `UNDETERMINED`, …
+    pub state: String,
+    pub rating: f64,
+    pub offset_deg: f64,
+}
+
+/// What a watcher of a session is sent.
+#[derive(Clone, Debug, PartialEq)]
+pub enum WatchEvent {
+    Update(WatchUpdateInfo),
+    /// The last event: the session ended.
+    Summary(Box<SessionInfo>),
+}
+
+/// One update of a watched session.
+#[derive(Clone, Debug, PartialEq)]
+pub struct WatchUpdateInfo {
+    /// The frames' seqs, and their angles (time from `timestamp_us`).
+    pub seqs: Vec<u64>,
+    pub angles: crate::model::AngleSeries,
+    /// Empty unless the server reported the headings with this update.
+    pub heading: Vec<HeadingInfo>,
+    pub frames_accepted: u64,
+    pub frames_rejected: u64,
+    pub frames_duplicate: u64,
+    /// Frames skipped so far because the watcher fell behind.
+    pub frames_skipped: u64,
+    pub status: Option<SessionStatus>,
+}
+
 /// A frame the server refused, and why.
 #[derive(Clone, Debug, PartialEq, Eq)]
 pub struct Rejected {

@@ -43,6 +43,12 @@ pub struct ServerConfig {
     pub grpc_web_origins: Option<Vec<String>>,
     /// The key of the patient references in logs.
     pub log_key: Option<LogKey>,
+    /// The address other servers reach this one at (for relayed
+    /// watches); `None`: the address it listens on.
+    pub advertise_addr: Option<String>,
+    /// How long a watcher of an interrupted session waits for it to be
+    /// resumed before it is sent the summary.
+    pub watch_resume_wait: Duration,
     /// This server's metrics (a registry of its own).
     pub metrics: Arc<Metrics>,
 }
@@ -81,6 +87,8 @@ impl Default for ServerConfig {
             tls: None,
             grpc_web_origins: None,
             log_key: None,
+            watch_resume_wait: Duration::from_secs(60),
+            advertise_addr: None,
             metrics: Arc::new(Metrics::new()),
         }
     }
@@ -107,6 +115,7 @@ impl Context {
                     checkpoint_frames: config.checkpoint_frames.max(1),
                     max_unsaved_frames: config.max_unsaved_frames,
                 },
+                config.advertise_addr.clone(),
             ),
             store,
             config,

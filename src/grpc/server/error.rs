@@ -93,6 +93,24 @@ impl ServiceError {
         )
     }
 
+    /// A seq beyond the session's frames.
+    pub fn out_of_range(field: impl Into<String>, message: impl Into<String>) -> Self {
+        Self::refused(Code::OutOfRange, Reason::SeqOutOfRange, field, message)
+    }
+
+    /// A watcher whose stream stopped draining.
+    pub fn watcher_too_slow(message: impl Into<String>) -> Self {
+        Self::refused(Code::ResourceExhausted, Reason::WatcherTooSlow, "", message)
+    }
+
+    /// The session's server cannot be reached from here now.
+    pub fn owner_unreachable(message: impl Into<String>) -> Self {
+        ServiceError::Unavailable {
+            reason: Reason::OwnerUnreachable,
+            message: message.into(),
+        }
+    }
+
     pub fn shutting_down(message: impl Into<String>) -> Self {
         ServiceError::Unavailable {
             reason: Reason::ShuttingDown,

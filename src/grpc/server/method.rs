@@ -12,6 +12,7 @@ pub enum Rpc {
     ListCalibrations,
     GetSession,
     GetSessionAngles,
+    WatchSession,
     ListSessions,
     ListAuditEvents,
 }
@@ -28,6 +29,7 @@ impl Rpc {
             Rpc::ListCalibrations => "ListCalibrations",
             Rpc::GetSession => "GetSession",
             Rpc::GetSessionAngles => "GetSessionAngles",
+            Rpc::WatchSession => "WatchSession",
             Rpc::ListSessions => "ListSessions",
             Rpc::ListAuditEvents => "ListAuditEvents",
         }
@@ -37,7 +39,7 @@ impl Rpc {
     pub const fn is_unary(self) -> bool {
         !matches!(
             self,
-            Rpc::Calibrate | Rpc::AlignStream | Rpc::ComputeJointAngles
+            Rpc::Calibrate | Rpc::AlignStream | Rpc::ComputeJointAngles | Rpc::WatchSession
         )
     }
 }
@@ -75,6 +77,7 @@ mod tests {
             Rpc::ListCalibrations,
             Rpc::GetSession,
             Rpc::GetSessionAngles,
+            Rpc::WatchSession,
             Rpc::ListSessions,
             Rpc::ListAuditEvents,
         ];

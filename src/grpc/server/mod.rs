@@ -22,6 +22,7 @@ mod inbound;
 mod lifecycle;
 mod method;
 mod metrics_page;
+mod relay;
 mod rpc;
 mod service;
 mod telemetry;
@@ -88,7 +89,7 @@ pub struct Listeners {
 pub async fn serve_with(
     listeners: Listeners,
     store: crate::storage::Store,
-    config: ServerConfig,
+    mut config: ServerConfig,
     shutdown: impl Future<Output = ()> + Send + 'static,
 ) -> Result<(), ServeError> {
     install_crypto_provider();
@@ -104,6 +105,9 @@ pub async fn serve_with(
         .build_v1()?;
 
     let Listeners { main, ops, metrics } = listeners;
+    if config.advertise_addr.is_none() {
+        config.advertise_addr = main.local_addr().ok().map(|a| a.to_string());
+    }
     let sidecars = Sidecars {
         ops: ops.map(|l| Sidecar::spawn_ops(l, health_service.clone())),
         metrics: metrics.map(|l| Sidecar::spawn_metrics(l, config.metrics.clone())),

@@ -5,7 +5,7 @@
 
 use super::context::Context;
 use super::method::Rpc;
-use super::rpc::{align, calibrate, joint_angles, queries};
+use super::rpc::{align, calibrate, joint_angles, queries, watch};
 use super::telemetry;
 use crate::grpc::pb::{self, gait_service_server::GaitService};
 use tonic::{Request, Response, Status, Streaming};
@@ -114,6 +114,15 @@ impl GaitService for GaitServiceImpl {
             request,
             queries::get_session_angles
         )
+    }
+
+    type WatchSessionStream = watch::WatchResponses;
+
+    async fn watch_session(
+        &self,
+        request: Request<pb::WatchSessionRequest>,
+    ) -> Result<Response<Self::WatchSessionStream>, Status> {
+        handle!(self, Rpc::WatchSession, request, watch::watch_session)
     }
 
     async fn list_sessions(

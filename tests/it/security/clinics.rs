@@ -67,6 +67,25 @@ async fn another_clinics_ids_are_not_found_like_missing_ones(b: Backend) {
             cal_missing.details()
         )
     );
+    // Watching it, too (a session of another clinic, live or not).
+    let watch = |id: &str| pb::WatchSessionRequest {
+        session_id: id.to_owned(),
+        ..Default::default()
+    };
+    let w_foreign = a.watch_session(watch(&s.session_id)).await.unwrap_err();
+    let w_missing = a
+        .watch_session(watch(&uuid::Uuid::new_v4().to_string()))
+        .await
+        .unwrap_err();
+    assert_eq!(
+        (w_foreign.code(), w_foreign.message(), w_foreign.details()),
+        (missing.code(), missing.message(), missing.details()),
+        "the same answer, byte for byte"
+    );
+    assert_eq!(
+        (w_missing.message(), w_missing.details()),
+        (missing.message(), missing.details())
+    );
     let list = |patient: &str| pb::ListSessionsRequest {
         patient_id: patient.into(),
         ..Default::default()

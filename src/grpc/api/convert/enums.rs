@@ -79,6 +79,17 @@ impl From<HeadingState> for pb::HeadingState {
     }
 }
 
+/// The heading state of a wire value (a relayed watch's).
+pub fn heading_state(v: i32) -> Result<HeadingState, i32> {
+    match pb::HeadingState::try_from(v) {
+        Ok(pb::HeadingState::Startup) => Ok(HeadingState::Startup),
+        Ok(pb::HeadingState::Tracking) => Ok(HeadingState::Tracking),
+        Ok(pb::HeadingState::Frozen) => Ok(HeadingState::Frozen),
+        Ok(pb::HeadingState::Undetermined) => Ok(HeadingState::Undetermined),
+        Ok(pb::HeadingState::Unspecified) | Err(_) => Err(v),
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

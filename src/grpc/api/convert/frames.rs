@@ -89,3 +89,27 @@ pub fn stored_angle_frame(f: &StoredFrame) -> pb::AngleFrame {
     };
     angle_frame(&raw, &f.angles())
 }
+
+/// A wire angle frame's angles: the inverse of [`angle_frame`].
+pub fn wire_angles(f: &pb::AngleFrame) -> FrameAngles {
+    let j = |a: &Option<pb::JointAngles>| {
+        a.as_ref()
+            .map(|a| [a.flexion, a.adduction, a.internal_rotation])
+    };
+    FrameAngles {
+        joints: [
+            j(&f.left_hip),
+            j(&f.right_hip),
+            j(&f.left_knee),
+            j(&f.right_knee),
+            j(&f.left_ankle),
+            j(&f.right_ankle),
+        ],
+    }
+}
+
+/// A wire angle frame (a relayed watch's) as a stored frame, without the
+/// shanks: the inverse of [`stored_angle_frame`].
+pub fn stored_from_wire(f: &pb::AngleFrame) -> StoredFrame {
+    StoredFrame::new(f.seq, f.timestamp_us, &wire_angles(f), &[None; 7])
+}

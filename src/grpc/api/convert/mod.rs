@@ -11,9 +11,12 @@ mod session;
 
 pub use audit::audit_event;
 pub use calibration::{calibration, reference_pose};
-pub use enums::{calibration_method, leg_headings, session_status};
-pub use frames::{aligned_frame, angle_frame, joint_angles, quaternion, stored_angle_frame};
-pub use session::{joint_headings, session_summary};
+pub use enums::{calibration_method, heading_state, leg_headings, session_status};
+pub use frames::{
+    aligned_frame, angle_frame, joint_angles, quaternion, stored_angle_frame, stored_from_wire,
+    wire_angles,
+};
+pub use session::{RelayedUpdate, joint_headings, relayed_update, session_summary, watch_update};
 
 /// A wire value the domain refuses: the field at fault (relative to the
 /// message converted) and why.

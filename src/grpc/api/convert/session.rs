@@ -99,3 +99,59 @@ pub fn joint_headings(h: &[JointHeading; 6]) -> Vec<pb::JointHeading> {
         })
         .collect()
 }
+
+/// A watcher's update on the wire.
+pub fn watch_update(u: &crate::live::watch::Update) -> pb::WatchUpdate {
+    pb::WatchUpdate {
+        frames: u.frames.iter().map(super::stored_angle_frame).collect(),
+        heading: u.heading.as_ref().map(joint_headings).unwrap_or_default(),
+        frames_accepted: u.counts.accepted,
+        frames_rejected: u.counts.rejected,
+        frames_duplicate: u.counts.duplicate,
+        frames_skipped: u.skipped,
+        status: pb::SessionStatus::from(u.status) as i32,
+        durable_seq: u.durable_seq,
+    }
+}
+
+/// A relayed watcher's update, as this server's tap takes it: its frames
+/// (without the shanks, which watchers are not sent), counts, headings
+/// and how far the session is stored. An unknown heading state is `Err`
+/// with its number.
+pub fn relayed_update(u: &pb::WatchUpdate) -> Result<RelayedUpdate, i32> {
+    let heading = match u.heading.as_slice() {
+        [] => None,
+        h if h.len() == 6 => {
+            let mut out = [JointHeading::default(); 6];
+            for (o, w) in out.iter_mut().zip(h) {
+                *o = JointHeading {
+                    state: super::heading_state(w.state)?,
+                    rating: w.rating,
+                    offset_deg: w.offset_deg,
+                    reanchors: w.reanchors,
+                };
+            }
+            Some(out)
+        }
+        h => return Err(h.len() as i32),
+    };
+    Ok(RelayedUpdate {
+        frames: u.frames.iter().map(super::stored_from_wire).collect(),
+        counts: crate::live::tap::Counts {
+            accepted: u.frames_accepted,
+            rejected: u.frames_rejected,
+            duplicate: u.frames_duplicate,
+        },
+        heading,
+        durable_seq: u.durable_seq,
+    })
+}
+
+/// See [`relayed_update`].
+#[derive(Clone, Debug)]
+pub struct RelayedUpdate {
+    pub frames: Vec<crate::storage::StoredFrame>,
+    pub counts: crate::live::tap::Counts,
+    pub heading: Option<[JointHeading; 6]>,
+    pub durable_seq: u64,
+}

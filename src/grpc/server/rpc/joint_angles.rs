@@ -184,7 +184,7 @@ fn answer(live: &mut Live, batch: &pb::FrameBatch, first: bool) -> pb::AngleBatc
             }),
         }
     }
-    if let Some(h) = live.heading_report() {
+    if let Some(h) = live.end_batch() {
         out.heading = convert::joint_headings(&h);
     }
     out

@@ -4,3 +4,4 @@ pub(super) mod align;
 pub(super) mod calibrate;
 pub(super) mod joint_angles;
 pub(super) mod queries;
+pub(super) mod watch;

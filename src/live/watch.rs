@@ -1,0 +1,389 @@
+//! One watcher of a session: what it is sent next. The stored frames from
+//! where it asked to start, then the session's tap ([`super::tap`]) with
+//! no gap and no duplicate (seqs only go up); frames at most one per
+//! `1/max_rate_hz` of frame time; the heading reports, the counts and the
+//! session's status; finally the summary. A watcher that falls behind the
+//! tap skips ahead and counts what it skipped.
+
+use super::decimate::Decimator;
+use super::tap::{Counts, KEPT_US, Phase, Tap, TapState, Taps};
+use crate::kinematics::heading::JointHeading;
+use crate::session::{SessionRecord, SessionStatus};
+use crate::storage::{StorageError, Store, StoredFrame};
+use std::collections::VecDeque;
+use std::sync::Arc;
+use std::time::Duration;
+use tokio::time::Instant;
+
+/// Frame time one update covers at most.
+pub const UPDATE_SPAN_US: i64 = 100_000;
+
+/// How a watcher is sent the session.
+#[derive(Clone, Copy, Debug)]
+pub struct WatchOptions {
+    /// Frames per second of frame time, 1 to 1,000.
+    pub max_rate_hz: u32,
+    /// The first seq to send; `None`: a live session's last 2 s, an ended
+    /// session's first frame.
+    pub from_seq: Option<u64>,
+    /// How long an interrupted session is waited for to resume.
+    pub resume_wait: Duration,
+    /// An empty update after this long without one.
+    pub heartbeat: Duration,
+}
+
+/// What a watcher is sent.
+#[derive(Clone, Debug)]
+pub enum WatchItem {
+    Update(Box<Update>),
+    /// The last item: the session as it ended (or as it was when the wait
+    /// for a resume ran out).
+    Summary(Arc<SessionRecord>),
+}
+
+#[derive(Clone, Debug, PartialEq)]
+pub struct Update {
+    pub frames: Vec<StoredFrame>,
+    /// Set in the first update and whenever the session reports it.
+    pub heading: Option<[JointHeading; 6]>,
+    pub counts: Counts,
+    /// Frames skipped so far because this watcher fell behind.
+    pub skipped: u64,
+    pub status: SessionStatus,
+    /// Every frame with a seq up to this is stored.
+    pub durable_seq: u64,
+}
+
+#[derive(Debug, thiserror::Error)]
+pub enum WatchError {
+    #[error("no such session")]
+    NotFound,
+    #[error("from_seq {from_seq} is beyond the session's frames (its next seq is {next})")]
+    OutOfRange { from_seq: u64, next: u64 },
+    /// Streaming on another server (a lease that has not expired).
+    #[error("session {session_id} streams on server {owner}")]
+    Elsewhere { session_id: String, owner: String },
+    #[error(transparent)]
+    Storage(#[from] StorageError),
+}
+
+/// One watcher's place in a session.
+pub struct Watcher {
+    store: Store,
+    record: Arc<SessionRecord>,
+    /// The session's tap here; `None` for a completed session.
+    tap: Option<Arc<Tap>>,
+    options: WatchOptions,
+    /// The lowest seq not yet sent (or passed over).
+    next_seq: u64,
+    /// The watcher's position in the tap, once it reads from it.
+    cursor: Option<u64>,
+    /// Stored frames read and not yet sent.
+    backlog: VecDeque<StoredFrame>,
+    /// Every stored frame before the tap's has been read.
+    stored_done: bool,
+    rate: Decimator,
+    skipped: u64,
+    heading_seen: u64,
+    sent_status: Option<SessionStatus>,
+    last_sent: Instant,
+    interrupted_since: Option<Instant>,
+    /// Every frame with a seq up to this is stored, as last known.
+    durable_seq: u64,
+}
+
+impl Watcher {
+    /// A watcher of `session_id` in `store`'s clinic: the session is read
+    /// (a session of another clinic is not found, as a missing one),
+    /// `from_seq` checked, the tap found or, for an interrupted session,
+    /// made (a resume here then joins it).
+    pub async fn open(
+        store: &Store,
+        taps: &Taps,
+        session_id: &str,
+        options: WatchOptions,
+    ) -> Result<Watcher, WatchError> {
+        let record = store
+            .get_session(session_id)
+            .await?
+            .ok_or(WatchError::NotFound)?;
+        let tenant = store.tenant();
+        let tap = match (taps.find(tenant, session_id), record.status) {
+            (Some(t), _) => Some(t),
+            (None, SessionStatus::Completed) => None,
+            (None, SessionStatus::Interrupted) => Some(taps.attach(tenant, session_id, || {
+                Phase::Interrupted(Some(Arc::new(record.clone())))
+            })),
+            (None, SessionStatus::Open) => match store.session_owner(session_id).await? {
+                // Opening here this moment: its tap is about to be fed.
+                Some(owner) if owner == store.server_id() => {
+                    Some(taps.attach(tenant, session_id, || Phase::Live))
+                }
+                Some(owner) => {
+                    return Err(WatchError::Elsewhere {
+                        session_id: session_id.to_owned(),
+                        owner,
+                    });
+                }
+                // Its lease ran out since: interrupted.
+                None => Some(taps.attach(tenant, session_id, || Phase::Interrupted(None))),
+            },
+        };
+        let stored_last = record.state.gate.seen().last();
+        let (live_last, start) = match &tap {
+            Some(t) => {
+                let s = t.lock();
+                (s.frames.back().map(|f| f.seq), live_start(&s))
+            }
+            None => (None, None),
+        };
+        // Only a completed session's frames are all known; a live or an
+        // interrupted one may yet reach any seq.
+        let next = stored_last.max(live_last).map_or(1, |l| l + 1);
+        let ended = tap.is_none() && record.status == SessionStatus::Completed;
+        let (next_seq, cursor) = match (options.from_seq, start) {
+            (Some(from), _) if ended && from > next => {
+                return Err(WatchError::OutOfRange {
+                    from_seq: from,
+                    next,
+                });
+            }
+            (Some(from), _) => (from, None),
+            (None, Some((position, seq))) => (seq, Some(position)),
+            (None, None) => (0, None),
+        };
+        Ok(Watcher {
+            store: store.clone(),
+            record: Arc::new(record),
+            tap,
+            options,
+            next_seq,
+            cursor,
+            backlog: VecDeque::new(),
+            stored_done: false,
+            rate: Decimator::new(options.max_rate_hz),
+            skipped: 0,
+            heading_seen: 0,
+            sent_status: None,
+            last_sent: Instant::now(),
+            interrupted_since: None,
+            durable_seq: stored_last.unwrap_or(0),
+        })
+    }
+
+    pub fn record(&self) -> &SessionRecord {
+        &self.record
+    }
+
+    /// Whether the session is interrupted here now (its watchers wait for
+    /// a resume, which may come on another server).
+    pub fn waits_for_resume(&self) -> bool {
+        self.tap
+            .as_ref()
+            .is_some_and(|t| matches!(t.lock().phase, Phase::Interrupted(_)))
+    }
+
+    /// The next item; after a [`WatchItem::Summary`] there is none.
+    pub async fn next(&mut self) -> Result<WatchItem, WatchError> {
+        loop {
+            if !self.backlog.is_empty() {
+                let mut frames = Vec::new();
+                while let Some(&f) = self.backlog.front() {
+                    if !self.take(&mut frames, &f) {
+                        break;
+                    }
+                    self.backlog.pop_front();
+                }
+                if !frames.is_empty() {
+                    let status = self.sent_status.unwrap_or(self.record.status);
+                    return Ok(self.update(frames, None, None, status));
+                }
+                continue;
+            }
+            let Some(tap) = self.tap.clone() else {
+                if self.read_stored(u64::MAX).await? {
+                    continue;
+                }
+                return Ok(WatchItem::Summary(self.record.clone()));
+            };
+            let changed = tap.changed.notified();
+            tokio::pin!(changed);
+            changed.as_mut().enable();
+            let step = self.look(&tap.lock());
+            match step {
+                Step::Send(item) => return Ok(item),
+                Step::ReadStored { before } => {
+                    self.read_stored(before).await?;
+                }
+                Step::Ended(Some(record)) => return Ok(WatchItem::Summary(record)),
+                Step::Ended(None) => {
+                    let record = self
+                        .store
+                        .get_session(&self.record.session_id)
+                        .await?
+                        .ok_or(WatchError::NotFound)?;
+                    return Ok(WatchItem::Summary(Arc::new(record)));
+                }
+                Step::Wait(until) => {
+                    tokio::select! {
+                        _ = changed => {}
+                        _ = tokio::time::sleep_until(until) => {}
+                    }
+                }
+            }
+        }
+    }
+
+    /// What to do next, from the tap as it is.
+    fn look(&mut self, s: &TapState) -> Step {
+        let status = match &s.phase {
+            Phase::Live => SessionStatus::Open,
+            Phase::Interrupted(_) => SessionStatus::Interrupted,
+            Phase::Completed(_) => SessionStatus::Completed,
+        };
+        // Every frame before the tap's first is stored: those from
+        // `next_seq` on are read first. Frames of the tap already sent are
+        // passed over by seq.
+        let cursor = match (self.cursor, s.frames.front()) {
+            (Some(c), _) => c,
+            (None, Some(first)) if first.seq > self.next_seq => {
+                return Step::ReadStored { before: first.seq };
+            }
+            (None, None) if !self.stored_done => return Step::ReadStored { before: u64::MAX },
+            (None, _) => s.base,
+        };
+        let mut cursor = cursor;
+        if cursor < s.base {
+            self.skipped += s.base - cursor;
+            cursor = s.base;
+        }
+        let mut frames = Vec::new();
+        let from = (cursor - s.base) as usize;
+        for f in s.frames.range(from..) {
+            if !self.take(&mut frames, f) {
+                break;
+            }
+            cursor += 1;
+        }
+        self.cursor = Some(cursor);
+        // A tap with a heading has a version above 0: the first look sends it.
+        let heading = (s.heading_version > self.heading_seen)
+            .then_some(s.heading)
+            .flatten();
+        let news = !frames.is_empty()
+            || heading.is_some()
+            || self.sent_status != Some(status)
+            || self.last_sent.elapsed() >= self.options.heartbeat;
+        self.durable_seq = self.durable_seq.max(s.durable_seq);
+        if news {
+            self.heading_seen = s.heading_version;
+            return Step::Send(self.update(frames, heading, Some(s.counts), status));
+        }
+        let heartbeat = self.last_sent + self.options.heartbeat;
+        match &s.phase {
+            Phase::Live => {
+                self.interrupted_since = None;
+                Step::Wait(heartbeat)
+            }
+            Phase::Completed(r) => Step::Ended(Some(r.clone())),
+            Phase::Interrupted(r) => {
+                let since = *self.interrupted_since.get_or_insert_with(Instant::now);
+                let deadline = since + self.options.resume_wait;
+                if Instant::now() >= deadline {
+                    Step::Ended(r.clone())
+                } else {
+                    Step::Wait(heartbeat.min(deadline))
+                }
+            }
+        }
+    }
+
+    /// Takes `f` into the update being made unless it is a seq already
+    /// passed or left out by the rate; false when the update is full (then
+    /// `f` is for the next one).
+    fn take(&mut self, frames: &mut Vec<StoredFrame>, f: &StoredFrame) -> bool {
+        if let Some(first) = frames.first()
+            && f.timestamp_us - first.timestamp_us >= UPDATE_SPAN_US
+        {
+            return false;
+        }
+        if f.seq >= self.next_seq {
+            self.next_seq = f.seq + 1;
+            if self.rate.keep(f.timestamp_us) {
+                frames.push(*f);
+            }
+        }
+        true
+    }
+
+    /// Reads the next stored frames before `before` into the backlog;
+    /// false if there are none (then the stored part is done).
+    async fn read_stored(&mut self, before: u64) -> Result<bool, WatchError> {
+        if self.next_seq < before {
+            let frames = self
+                .store
+                .load_frames_from(&self.record.session_id, self.next_seq, before)
+                .await?;
+            if !frames.is_empty() {
+                self.backlog.extend(frames);
+                return Ok(true);
+            }
+        }
+        if before == u64::MAX {
+            self.stored_done = true;
+        } else {
+            self.next_seq = self.next_seq.max(before);
+        }
+        Ok(false)
+    }
+
+    fn update(
+        &mut self,
+        frames: Vec<StoredFrame>,
+        heading: Option<[JointHeading; 6]>,
+        counts: Option<Counts>,
+        status: SessionStatus,
+    ) -> WatchItem {
+        self.last_sent = Instant::now();
+        self.sent_status = Some(status);
+        let s = &self.record.state;
+        WatchItem::Update(Box::new(Update {
+            frames,
+            heading,
+            counts: counts.unwrap_or(Counts {
+                accepted: s.accepted,
+                rejected: s.rejected,
+                duplicate: s.duplicate,
+            }),
+            skipped: self.skipped,
+            status,
+            durable_seq: self.durable_seq,
+        }))
+    }
+}
+
+/// What [`Watcher::look`] found to do.
+enum Step {
+    Send(WatchItem),
+    /// Read the stored frames from `next_seq` up to this seq first.
+    ReadStored {
+        before: u64,
+    },
+    /// The session ended; its record (`None`: read it from the store).
+    Ended(Option<Arc<SessionRecord>>),
+    Wait(Instant),
+}
+
+/// Where a watch of a live session without `from_seq` starts: the tap's
+/// first frame of the last 2 s (position, seq).
+fn live_start(s: &TapState) -> Option<(u64, u64)> {
+    if !matches!(s.phase, Phase::Live) {
+        return None;
+    }
+    let newest = s.frames.back()?.timestamp_us;
+    let i = s
+        .frames
+        .iter()
+        .position(|f| newest - f.timestamp_us <= KEPT_US)?;
+    Some((s.base + i as u64, s.frames[i].seq))
+}
