@@ -40,6 +40,12 @@ pub struct LoadArgs {
     /// every stream also corrects headings.
     #[arg(long)]
     pub walking: bool,
+    /// Watchers of each stream's session (WatchSession on the same connection), from when it opens.
+    #[arg(long, default_value_t = 0)]
+    pub watchers_per_stream: usize,
+    /// The watchers' max_rate_hz (default: the server's, 30).
+    #[arg(long, value_name = "HZ")]
+    pub watch_rate_hz: Option<u32>,
     /// Also write the latency second by second (by send time) to this CSV:
     /// `second,messages,p50_ms,p99_ms,max_ms`.
     #[arg(long)]
@@ -101,6 +107,8 @@ async fn run(args: LoadArgs) -> Result<()> {
         patient_prefix: args.patient_prefix.clone(),
         credentials: args.client.credentials()?,
         walking: args.walking,
+        watchers_per_stream: args.watchers_per_stream,
+        watch_rate_hz: args.watch_rate_hz,
     };
     let t = Instant::now();
     let prepared = prepare(plan)
@@ -125,6 +133,12 @@ async fn run(args: LoadArgs) -> Result<()> {
     print_result(&args, &result, usage_before.zip(usage_after), client_cpu);
     if result.errors > 0 {
         bail!("{} stream errors", result.errors);
+    }
+    if result.watch.errors > 0 {
+        bail!(
+            "{} watchers did not end with the summary",
+            result.watch.errors
+        );
     }
     Ok(())
 }
@@ -202,6 +216,21 @@ fn print_result(
         "  errors               {}   rejected frames {}",
         r.errors, r.rejected
     );
+    if r.watch.watchers > 0 {
+        let mut w = r.watch.latency_us.clone();
+        w.sort_unstable();
+        println!(
+            "  watchers             {}: {} frames, {} skipped, {} ended without the summary",
+            r.watch.watchers, r.watch.frames, r.watch.skipped, r.watch.errors
+        );
+        println!(
+            "  watch latency (ms)   p50 {:.3}   p99 {:.3}   max {:.3}   (gateway's answer to the watcher's update, {} updates)",
+            percentile_ms(&w, 0.50),
+            percentile_ms(&w, 0.99),
+            percentile_ms(&w, 1.0),
+            w.len()
+        );
+    }
     match usage {
         Some(((c0, _), (c1, hwm))) => println!(
             "  server               CPU {:.2} s over {:.1} s ({:.0} % of one core), peak RSS {:.1} MiB",

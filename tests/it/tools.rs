@@ -240,6 +240,10 @@ async fn the_load_generator_runs_bounded_and_reports() {
                 "1",
                 "--timeline",
                 &timeline_arg,
+                "--watchers-per-stream",
+                "2",
+                "--watch-rate-hz",
+                "60",
             ])
             .output()
             .unwrap()
@@ -267,6 +271,17 @@ async fn the_load_generator_runs_bounded_and_reports() {
     assert!(out.contains("errors               0"), "{out}");
     assert!(out.contains("p99"), "{out}");
     assert!(out.contains("(3 sessions;"), "{out}");
+    // Two watchers a stream, at the frames' own rate (their time stamps
+    // are 60 Hz apart), opened on the session's first answer, which a
+    // watch without from_seq starts with (its last 2 s): every frame twice.
+    assert!(
+        out.contains(&format!(
+            "watchers             6: {} frames, 0 skipped, 0 ended without the summary",
+            2 * frames
+        )),
+        "{out}"
+    );
+    assert!(out.contains("watch latency (ms)   p50"), "{out}");
     // The load generator's own CPU, which it spent sending and reading.
     let client_cpu: f64 = out
         .lines()

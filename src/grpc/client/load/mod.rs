@@ -36,6 +36,11 @@ pub struct LoadPlan {
     pub credentials: Credentials,
     /// Calibrate by walking (so that every stream corrects headings).
     pub walking: bool,
+    /// Watchers of each stream's session (`WatchSession` on the same
+    /// connection), from when it is open.
+    pub watchers_per_stream: usize,
+    /// Their `max_rate_hz` (`None`: the server's default).
+    pub watch_rate_hz: Option<u32>,
 }
 
 #[derive(Debug, thiserror::Error)]
@@ -74,6 +79,23 @@ pub struct LoadResult {
     /// Per answered batch: how many frames the answer ran ahead of the
     /// server's durable watermark (its last frame's seq minus durable_seq).
     pub durable_lag_frames: Vec<u32>,
+    /// What the watchers got.
+    pub watch: WatchTotals,
+}
+
+/// What the watchers of a run got.
+#[derive(Debug, Default)]
+pub struct WatchTotals {
+    pub watchers: u64,
+    pub frames: u64,
+    /// Frames they were told they skipped.
+    pub skipped: u64,
+    /// Watchers that did not end with the summary.
+    pub errors: u64,
+    /// Per update with frames: from the gateway's answer holding its last
+    /// frame to the watcher's receiving it (µs; 0 when the watcher was
+    /// first).
+    pub latency_us: Vec<u32>,
 }
 
 /// Connected, with every stream's patient calibrated: ready to run.
@@ -159,6 +181,8 @@ impl Prepared {
                 rate: plan.rate,
                 batch: plan.batch,
                 max_frames: plan.max_frames,
+                watchers: plan.watchers_per_stream,
+                watch_rate_hz: plan.watch_rate_hz,
                 started,
                 duration,
                 totals: totals.clone(),
@@ -188,6 +212,13 @@ impl Prepared {
             samples: std::mem::take(&mut *lock(&totals.samples)),
             opens_us: std::mem::take(&mut *lock(&totals.opens)),
             durable_lag_frames: std::mem::take(&mut *lock(&totals.durable_lag)),
+            watch: WatchTotals {
+                watchers: totals.watchers.load(Ordering::Relaxed),
+                frames: totals.watch_frames.load(Ordering::Relaxed),
+                skipped: totals.watch_skipped.load(Ordering::Relaxed),
+                errors: totals.watch_errors.load(Ordering::Relaxed),
+                latency_us: std::mem::take(&mut *lock(&totals.watch_latency)),
+            },
         }
     }
 }

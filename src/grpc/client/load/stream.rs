@@ -29,6 +29,11 @@ pub(super) struct Totals {
     pub(super) rejected: AtomicU64,
     pub(super) last_batch_us: AtomicU64,
     pub(super) summary_wait_us: AtomicU64,
+    pub(super) watchers: AtomicU64,
+    pub(super) watch_frames: AtomicU64,
+    pub(super) watch_skipped: AtomicU64,
+    pub(super) watch_errors: AtomicU64,
+    pub(super) watch_latency: Mutex<Vec<u32>>,
 }
 
 pub(super) fn lock<T>(m: &Mutex<T>) -> std::sync::MutexGuard<'_, T> {
@@ -43,6 +48,8 @@ pub(super) struct OneStream {
     pub(super) rate: f64,
     pub(super) batch: usize,
     pub(super) max_frames: u64,
+    pub(super) watchers: usize,
+    pub(super) watch_rate_hz: Option<u32>,
     pub(super) started: Instant,
     /// How long each stream sends, from when its session is open.
     pub(super) duration: Duration,
@@ -158,6 +165,9 @@ impl OneStream {
         let mut lags = Vec::new();
         let mut ok = false;
         let mut last_batch: Option<Instant> = None;
+        // When each answer came, by its last seq, for the watchers.
+        let answers: Answers = Arc::default();
+        let mut watchers = tokio::task::JoinSet::new();
         while let Some(msg) = responses.next().await {
             match msg {
                 Ok(pb::JointAnglesResponse {
@@ -172,6 +182,21 @@ impl OneStream {
                             ),
                             latency_us: saturating_u32(t0.elapsed(), 1_000),
                         });
+                    }
+                    if let Some(last) = b.frames.last() {
+                        lock(&answers).push((last.seq, Instant::now()));
+                    }
+                    if !b.session_id.is_empty() {
+                        for _ in 0..self.watchers {
+                            let w = Watch {
+                                client: self.client.clone(),
+                                session_id: b.session_id.clone(),
+                                rate_hz: self.watch_rate_hz,
+                                answers: answers.clone(),
+                                totals: totals.clone(),
+                            };
+                            watchers.spawn(w.run());
+                        }
                     }
                     if let Some(last) = b.frames.last() {
                         lags.push(
@@ -211,6 +236,70 @@ impl OneStream {
         }
         lock(&totals.samples).extend(mine);
         lock(&totals.durable_lag).extend(lags);
+        while watchers.join_next().await.is_some() {}
+    }
+}
+
+/// When each answer of a stream came, by its last frame's seq, in order.
+type Answers = Arc<Mutex<Vec<(u64, Instant)>>>;
+
+/// One watcher of a load stream's session.
+struct Watch {
+    client: GaitClient,
+    session_id: String,
+    rate_hz: Option<u32>,
+    answers: Answers,
+    totals: Arc<Totals>,
+}
+
+impl Watch {
+    async fn run(mut self) {
+        let t = &self.totals;
+        t.watchers.fetch_add(1, Ordering::Relaxed);
+        let call = self.client.watch_session(pb::WatchSessionRequest {
+            session_id: self.session_id.clone(),
+            max_rate_hz: self.rate_hz,
+            from_seq: None,
+        });
+        let mut stream = match call.await {
+            Ok(r) => r.into_inner(),
+            Err(e) => {
+                tracing::error!(error = %e, "opening a load watcher");
+                t.watch_errors.fetch_add(1, Ordering::Relaxed);
+                return;
+            }
+        };
+        let (mut latency, mut frames, mut skipped, mut ended) = (Vec::new(), 0, 0, false);
+        while let Some(msg) = stream.next().await {
+            use pb::watch_session_response::Msg;
+            match msg.map(|m| m.msg) {
+                Ok(Some(Msg::Update(u))) => {
+                    let now = Instant::now();
+                    frames += u.frames.len() as u64;
+                    skipped = u.frames_skipped;
+                    if let Some(last) = u.frames.last() {
+                        let answers = lock(&self.answers);
+                        let i = answers.partition_point(|(seq, _)| *seq < last.seq);
+                        let us = answers.get(i).map_or(0, |(_, at)| {
+                            saturating_u32(now.saturating_duration_since(*at), 1_000)
+                        });
+                        latency.push(us);
+                    }
+                }
+                Ok(Some(Msg::Summary(_))) => ended = true,
+                Ok(None) => {}
+                Err(e) => {
+                    tracing::error!(error = %e, "load watcher");
+                    break;
+                }
+            }
+        }
+        if !ended {
+            t.watch_errors.fetch_add(1, Ordering::Relaxed);
+        }
+        t.watch_frames.fetch_add(frames, Ordering::Relaxed);
+        t.watch_skipped.fetch_add(skipped, Ordering::Relaxed);
+        lock(&t.watch_latency).extend(latency);
     }
 }
 
