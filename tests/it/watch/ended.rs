@@ -124,3 +124,45 @@ both_backends!(
     a_watch_waits_for_an_interrupted_session_to_resume,
     a_session_not_resumed_in_time_ends_the_watch_as_interrupted,
 );
+
+/// `gaitq watch` on a live session: it draws the view, then prints the
+/// summary and exits 0 when the session ends.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn gaitq_watch_follows_a_session_to_its_summary() {
+    let app = spawn_app(Backend::Sqlite).await.unwrap();
+    let rec = fixture(FIXTURE);
+    calibrate_on(&app, "p-cli-watch", &rec).await;
+    let f = imu_frames(&rec, 0..rec.len());
+    let (tx, mut stream, first) = open_with(&app, "p-cli-watch", &f[..60]).await;
+    let server = format!("http://{}", app.addr);
+    let id = first.session_id.clone();
+    let cli = tokio::task::spawn_blocking(move || {
+        crate::process::command()
+            .args(["watch", "--server", &server, "--session", &id])
+            .args(["--max-rate-hz", "60"])
+            .output()
+            .unwrap()
+    });
+    // The rest of the session, slowly enough for the watch to see it live.
+    let (_, summary) = stream_rest(tx, &mut stream, &f[60..], 60, Duration::from_millis(100)).await;
+    let o = cli.await.unwrap();
+    let out = String::from_utf8_lossy(&o.stdout);
+    assert!(
+        o.status.success(),
+        "{out}\n{}",
+        String::from_utf8_lossy(&o.stderr)
+    );
+    assert!(out.contains("right_knee"), "{out}");
+    assert!(out.contains("status OPEN"), "{out}");
+    let last = out.lines().last().unwrap();
+    assert_eq!(
+        last,
+        format!(
+            "session {} COMPLETED: 720 frames accepted, 0 rejected, 0 duplicate, {:.1} s; cadence {:.1} steps/min",
+            summary.session_id,
+            summary.duration_s,
+            summary.gait.unwrap().cadence_steps_per_min
+        )
+    );
+    app.finish().await;
+}
