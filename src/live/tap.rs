@@ -3,10 +3,11 @@
 //! and heading reports, and finally its end. Watchers read it at their
 //! own pace ([`super::watch`]); the session never waits for them.
 //!
-//! The tap keeps every frame that is not yet durable and at least the
-//! last [`KEPT`] of frame time, so a watcher can go on from the stored
-//! frames without a gap; a watcher that falls further behind than that
-//! skips ahead.
+//! The tap keeps every frame not yet stored and the last 2 s of the rest
+//! (at most [`KEPT_FRAMES`] of those), and how far the session is
+//! stored: a watcher that starts from older frames reads the stored ones
+//! and goes on in the tap without a gap; a watcher that falls behind the
+//! tap skips ahead.
 
 use crate::kinematics::heading::JointHeading;
 use crate::session::{SessionRecord, SessionStatus};
@@ -18,8 +19,8 @@ use tokio::sync::Notify;
 /// Frame time a tap keeps behind its newest frame, durable or not.
 pub const KEPT_US: i64 = 2_000_000;
 
-/// The most frames kept beyond the unsaved ones (2 s at 1,000 Hz), should
-/// the time stamps stand still.
+/// Stored frames are let go beyond this many in the tap (2 s at
+/// 1,000 Hz), whatever their time stamps say.
 const KEPT_FRAMES: usize = 2_000;
 
 /// A session's running counts, as its watchers see them.
@@ -44,8 +45,8 @@ pub enum Phase {
 /// What a tap holds; read under its lock.
 #[derive(Debug)]
 pub struct TapState {
-    /// Every frame not yet durable, and the last [`KEPT_US`] of the rest,
-    /// in the order they were accepted.
+    /// Every frame not yet stored and the last [`KEPT_US`] of the rest, in
+    /// the order they were accepted.
     pub frames: VecDeque<StoredFrame>,
     /// The position of `frames[0]` among every frame this tap has held.
     pub base: u64,
@@ -85,8 +86,8 @@ impl Tap {
     }
 
     /// A batch: its accepted frames, the counts after it, its heading
-    /// report; then frames durable up to `durable_seq` are let go (all but
-    /// the last 2 s).
+    /// report, how far the session is stored; stored frames older than
+    /// 2 s are let go.
     pub fn publish(
         &self,
         fresh: &[StoredFrame],
@@ -104,19 +105,21 @@ impl Tap {
             }
             s.phase = Phase::Live;
             s.durable_seq = s.durable_seq.max(durable_seq);
+            // From the front, amortized O(1) a frame: a durable frame goes
+            // once it is 2 s older than the newest or the tap holds more
+            // than KEPT_FRAMES; the unsaved ones (seqs only go up, so they
+            // are the back) stay until they are stored.
             let newest = s.frames.back().map_or(i64::MIN, |f| f.timestamp_us);
-            let unsaved = s.frames.iter().rev().take_while(|f| f.seq > durable_seq);
-            let keep = unsaved.count().max(
-                s.frames
-                    .iter()
-                    .rev()
-                    .take(KEPT_FRAMES)
-                    .take_while(|f| newest - f.timestamp_us <= KEPT_US)
-                    .count(),
-            );
-            let drop = s.frames.len() - keep;
-            s.frames.drain(..drop);
-            s.base += drop as u64;
+            let mut dropped = 0;
+            while let Some(f) = s.frames.front() {
+                let stale = newest - f.timestamp_us > KEPT_US || s.frames.len() > KEPT_FRAMES;
+                if f.seq > s.durable_seq || !stale {
+                    break;
+                }
+                s.frames.pop_front();
+                dropped += 1;
+            }
+            s.base += dropped;
         }
         self.changed.notify_waiters();
     }
@@ -278,20 +281,29 @@ mod tests {
         let taps = Taps::default();
         let tap = taps.attach("c", "s", || Phase::Live);
         let frames: Vec<_> = (1..=500).map(|i| frame(i, 10 * i as i64)).collect();
-        // Nothing durable: all 500 (5 s) kept.
+        // 5 s at 100 Hz, nothing stored: all 500 kept.
         tap.publish(&frames, Counts::default(), None, 0);
         let (base, kept) = {
             let s = tap.lock();
             (s.base, s.frames.len())
         };
         assert_eq!((base, kept), (0, 500));
-        // Durable up to 400: the unsaved 100 and 2 s (201 frames) kept.
+        // Stored up to 400: the last 2 s (201 frames) kept, 300..=500.
         tap.publish(&[], Counts::default(), None, 400);
         let s = tap.lock();
         assert_eq!(s.frames.len(), 201);
         assert_eq!(s.frames[0].seq, 300);
-        assert_eq!(s.base, 299);
-        assert_eq!(s.end(), 500);
+        assert_eq!((s.base, s.end(), s.durable_seq), (299, 500, 400));
+        drop(s);
+        // Stored only up to 250 (a lower figure never counts): 2 s kept.
+        tap.publish(&[], Counts::default(), None, 250);
+        assert_eq!(tap.lock().durable_seq, 400);
+        // Time stamps that stand still, all stored: KEPT_FRAMES kept.
+        let same: Vec<_> = (501..=3000).map(|i| frame(i, 5000)).collect();
+        tap.publish(&same, Counts::default(), None, 3000);
+        let s = tap.lock();
+        assert_eq!(s.frames.len(), KEPT_FRAMES);
+        assert_eq!(s.frames.back().map(|f| f.seq), Some(3000));
     }
 
     #[test]

@@ -5,11 +5,15 @@
 //! session's status; finally the summary. A watcher that falls behind the
 //! tap skips ahead and counts what it skipped.
 
+mod items;
+
+pub use items::{Update, WatchError, WatchItem, WatchOptions};
+
 use super::decimate::Decimator;
 use super::tap::{Counts, KEPT_US, Phase, Tap, TapState, Taps};
 use crate::kinematics::heading::JointHeading;
 use crate::session::{SessionRecord, SessionStatus};
-use crate::storage::{StorageError, Store, StoredFrame};
+use crate::storage::{Store, StoredFrame};
 use std::collections::VecDeque;
 use std::sync::Arc;
 use std::time::Duration;
@@ -18,54 +22,14 @@ use tokio::time::Instant;
 /// Frame time one update covers at most.
 pub const UPDATE_SPAN_US: i64 = 100_000;
 
-/// How a watcher is sent the session.
-#[derive(Clone, Copy, Debug)]
-pub struct WatchOptions {
-    /// Frames per second of frame time, 1 to 1,000.
-    pub max_rate_hz: u32,
-    /// The first seq to send; `None`: a live session's last 2 s, an ended
-    /// session's first frame.
-    pub from_seq: Option<u64>,
-    /// How long an interrupted session is waited for to resume.
-    pub resume_wait: Duration,
-    /// An empty update after this long without one.
-    pub heartbeat: Duration,
-}
+/// A watcher that keeps up sends at most one update this often (frames
+/// wait for the next), which bounds its messages to 20 a second however
+/// the gateway batches; one that is behind sends full updates at once.
+pub const PACE: Duration = Duration::from_millis(50);
 
-/// What a watcher is sent.
-#[derive(Clone, Debug)]
-pub enum WatchItem {
-    Update(Box<Update>),
-    /// The last item: the session as it ended (or as it was when the wait
-    /// for a resume ran out).
-    Summary(Arc<SessionRecord>),
-}
-
-#[derive(Clone, Debug, PartialEq)]
-pub struct Update {
-    pub frames: Vec<StoredFrame>,
-    /// Set in the first update and whenever the session reports it.
-    pub heading: Option<[JointHeading; 6]>,
-    pub counts: Counts,
-    /// Frames skipped so far because this watcher fell behind.
-    pub skipped: u64,
-    pub status: SessionStatus,
-    /// Every frame with a seq up to this is stored.
-    pub durable_seq: u64,
-}
-
-#[derive(Debug, thiserror::Error)]
-pub enum WatchError {
-    #[error("no such session")]
-    NotFound,
-    #[error("from_seq {from_seq} is beyond the session's frames (its next seq is {next})")]
-    OutOfRange { from_seq: u64, next: u64 },
-    /// Streaming on another server (a lease that has not expired).
-    #[error("session {session_id} streams on server {owner}")]
-    Elsewhere { session_id: String, owner: String },
-    #[error(transparent)]
-    Storage(#[from] StorageError),
-}
+/// How often a watcher waiting for frames to be stored looks again (it is
+/// also woken by each batch).
+const STORED_POLL: Duration = Duration::from_millis(250);
 
 /// One watcher's place in a session.
 pub struct Watcher {
@@ -133,7 +97,13 @@ impl Watcher {
         let (live_last, start) = match &tap {
             Some(t) => {
                 let s = t.lock();
-                (s.frames.back().map(|f| f.seq), live_start(&s))
+                // A session saved as ended whose stream is still winding
+                // down (its figures) starts from its first frame too.
+                let live = record.status == SessionStatus::Open;
+                (
+                    s.frames.back().map(|f| f.seq),
+                    live.then(|| live_start(&s)).flatten(),
+                )
             }
             None => (None, None),
         };
@@ -230,12 +200,22 @@ impl Watcher {
                         _ = tokio::time::sleep_until(until) => {}
                     }
                 }
+                Step::Pause(until) => tokio::time::sleep_until(until).await,
             }
         }
     }
 
     /// What to do next, from the tap as it is.
     fn look(&mut self, s: &TapState) -> Step {
+        // A part-filled update waits for the pace; a full one (a watcher
+        // behind by 100 ms of frames or more) goes at once.
+        if self.sent_status == Some(SessionStatus::Open)
+            && matches!(s.phase, Phase::Live)
+            && self.last_sent.elapsed() < PACE
+            && !self.behind(s)
+        {
+            return Step::Pause(self.last_sent + PACE);
+        }
         let status = match &s.phase {
             Phase::Live => SessionStatus::Open,
             Phase::Interrupted(_) => SessionStatus::Interrupted,
@@ -244,10 +224,18 @@ impl Watcher {
         // Every frame before the tap's first is stored: those from
         // `next_seq` on are read first. Frames of the tap already sent are
         // passed over by seq.
+        self.durable_seq = self.durable_seq.max(s.durable_seq);
         let cursor = match (self.cursor, s.frames.front()) {
             (Some(c), _) => c,
+            // Stored: read them. Not yet: wait for their checkpoint (the
+            // session holds them until then).
             (None, Some(first)) if first.seq > self.next_seq => {
-                return Step::ReadStored { before: first.seq };
+                if self.next_seq > self.durable_seq {
+                    return Step::Wait(Instant::now() + STORED_POLL);
+                }
+                return Step::ReadStored {
+                    before: first.seq.min(self.durable_seq + 1),
+                };
             }
             (None, None) if !self.stored_done => return Step::ReadStored { before: u64::MAX },
             (None, _) => s.base,
@@ -274,7 +262,6 @@ impl Watcher {
             || heading.is_some()
             || self.sent_status != Some(status)
             || self.last_sent.elapsed() >= self.options.heartbeat;
-        self.durable_seq = self.durable_seq.max(s.durable_seq);
         if news {
             self.heading_seen = s.heading_version;
             return Step::Send(self.update(frames, heading, Some(s.counts), status));
@@ -295,6 +282,15 @@ impl Watcher {
                     Step::Wait(heartbeat.min(deadline))
                 }
             }
+        }
+    }
+
+    /// Whether the tap holds an update's span of frames past the cursor.
+    fn behind(&self, s: &TapState) -> bool {
+        let from = self.cursor.map_or(0, |c| c.saturating_sub(s.base)) as usize;
+        match (s.frames.get(from), s.frames.back()) {
+            (Some(a), Some(z)) => z.timestamp_us - a.timestamp_us >= UPDATE_SPAN_US,
+            _ => false,
         }
     }
 
@@ -372,6 +368,8 @@ enum Step {
     /// The session ended; its record (`None`: read it from the store).
     Ended(Option<Arc<SessionRecord>>),
     Wait(Instant),
+    /// Sleep until then, whatever the tap does.
+    Pause(Instant),
 }
 
 /// Where a watch of a live session without `from_seq` starts: the tap's
