@@ -66,6 +66,20 @@ impl TapState {
     pub fn end(&self) -> u64 {
         self.base + self.frames.len() as u64
     }
+
+    /// Where a watch of a live session without `from_seq` starts: the
+    /// first frame of the last 2 s (position, seq).
+    pub fn live_start(&self) -> Option<(u64, u64)> {
+        if !matches!(self.phase, Phase::Live) {
+            return None;
+        }
+        let newest = self.frames.back()?.timestamp_us;
+        let i = self
+            .frames
+            .iter()
+            .position(|f| newest - f.timestamp_us <= KEPT_US)?;
+        Some((self.base + i as u64, self.frames[i].seq))
+    }
 }
 
 /// One session's frames on their way to its watchers.

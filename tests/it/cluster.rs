@@ -37,7 +37,14 @@ pub(crate) fn start_server(url: &str, port: u16, id: &str) -> Child {
             .any(|l| l.contains("gaitq serving")),
         "server {id} did not come up"
     );
-    std::thread::spawn(move || for _ in lines.map_while(Result::ok) {});
+    let who = id.to_owned();
+    std::thread::spawn(move || {
+        for l in lines.map_while(Result::ok) {
+            if l.contains("relay") {
+                eprintln!("[{who}] {l}");
+            }
+        }
+    });
     child
 }
 

@@ -25,6 +25,10 @@ use tokio::time::{Instant, timeout};
 use tonic::Streaming;
 use tracing::{info, warn};
 
+/// Marks a relay's `WatchSession` call: the owner's watcher then reads
+/// what it fell behind on from the store instead of skipping it.
+pub(super) const RELAY_HEADER: &str = "x-gaitq-relay";
+
 /// How long reaching an owner may take before a watcher is told it is
 /// unreachable.
 const REACH: Duration = Duration::from_secs(2);
@@ -125,13 +129,18 @@ async fn reach(
             .connect()
             .await
             .map_err(|e| e.to_string())?;
+        let mut request = tonic::Request::new(pb::WatchSessionRequest {
+            session_id: session_id.to_owned(),
+            max_rate_hz: Some(1000),
+            from_seq: Some(from_seq),
+        });
+        request.metadata_mut().insert(
+            RELAY_HEADER,
+            tonic::metadata::MetadataValue::from_static("1"),
+        );
         let mut stream = GaitServiceClient::new(channel)
             .max_decoding_message_size(crate::grpc::api::MAX_MESSAGE_BYTES)
-            .watch_session(pb::WatchSessionRequest {
-                session_id: session_id.to_owned(),
-                max_rate_hz: Some(1000),
-                from_seq: Some(from_seq),
-            })
+            .watch_session(request)
             .await
             .map_err(|s| s.message().to_owned())?
             .into_inner();
@@ -253,7 +262,7 @@ impl Relay {
                 (_, Some(o)) => {
                     match reach(&self.store, &self.session_id, &o, self.last_seq + 1).await {
                         Ok((stream, first)) => {
-                            info!(session_id = %self.session_id, owner = %o, "the relay follows the session");
+                            info!(session_id = %self.session_id, owner = %o, from = self.last_seq + 1, "the relay follows the session");
                             if let Some(last) = publish(&tap, &first) {
                                 self.last_seq = last;
                             }

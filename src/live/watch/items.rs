@@ -19,6 +19,10 @@ pub struct WatchOptions {
     pub resume_wait: Duration,
     /// An empty update after this long without one.
     pub heartbeat: Duration,
+    /// Never skip: frames a slow watcher lost from the tap are read from
+    /// the store instead (they are stored: the tap keeps unsaved frames).
+    /// For relays, whose watchers must not miss what they did not see.
+    pub backfill: bool,
 }
 
 /// What a watcher is sent.

@@ -10,7 +10,7 @@ mod items;
 pub use items::{Update, WatchError, WatchItem, WatchOptions};
 
 use super::decimate::Decimator;
-use super::tap::{Counts, KEPT_US, Phase, Tap, TapState, Taps};
+use super::tap::{Counts, Phase, Tap, TapState, Taps};
 use crate::kinematics::heading::JointHeading;
 use crate::session::{SessionRecord, SessionStatus};
 use crate::storage::{Store, StoredFrame};
@@ -102,7 +102,7 @@ impl Watcher {
                 let live = record.status == SessionStatus::Open;
                 (
                     s.frames.back().map(|f| f.seq),
-                    live.then(|| live_start(&s)).flatten(),
+                    live.then(|| s.live_start()).flatten(),
                 )
             }
             None => (None, None),
@@ -241,19 +241,39 @@ impl Watcher {
             (None, _) => s.base,
         };
         let mut cursor = cursor;
+        if cursor < s.base && self.options.backfill {
+            // What it lost from the tap is stored: read it from there.
+            self.cursor = None;
+            return Step::ReadStored {
+                before: s.frames.front().map_or(u64::MAX, |f| f.seq),
+            };
+        }
         if cursor < s.base {
             self.skipped += s.base - cursor;
             cursor = s.base;
         }
         let mut frames = Vec::new();
         let from = (cursor - s.base) as usize;
+        let mut gap = None;
         for f in s.frames.range(from..) {
+            // Seqs missing in the tap that may be stored (a session resumed
+            // here after its first server stored frames it had not yet
+            // relayed): read from the store first, after what is taken.
+            if f.seq > self.next_seq && self.next_seq <= self.durable_seq {
+                gap = Some(f.seq);
+                break;
+            }
             if !self.take(&mut frames, f) {
                 break;
             }
             cursor += 1;
         }
         self.cursor = Some(cursor);
+        if let Some(before) = gap
+            && frames.is_empty()
+        {
+            return Step::ReadStored { before };
+        }
         // A tap with a heading has a version above 0: the first look sends it.
         let heading = (s.heading_version > self.heading_seen)
             .then_some(s.heading)
@@ -370,18 +390,4 @@ enum Step {
     Wait(Instant),
     /// Sleep until then, whatever the tap does.
     Pause(Instant),
-}
-
-/// Where a watch of a live session without `from_seq` starts: the tap's
-/// first frame of the last 2 s (position, seq).
-fn live_start(s: &TapState) -> Option<(u64, u64)> {
-    if !matches!(s.phase, Phase::Live) {
-        return None;
-    }
-    let newest = s.frames.back()?.timestamp_us;
-    let i = s
-        .frames
-        .iter()
-        .position(|f| newest - f.timestamp_us <= KEPT_US)?;
-    Some((s.base + i as u64, s.frames[i].seq))
 }

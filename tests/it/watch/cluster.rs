@@ -121,11 +121,19 @@ async fn watchers_on_other_servers_follow_a_session_whose_server_dies() {
     assert!(outcome.reconnects >= 1, "the gateway moved to C");
     let summary = outcome.summary.unwrap();
     assert_eq!(summary.frames_accepted, total);
-    for (i, w) in watchers.into_iter().enumerate() {
+    let mut all = Vec::new();
+    for w in watchers {
         let seen = tokio::time::timeout(Duration::from_secs(60), w)
             .await
             .expect("the watcher ended")
             .unwrap();
+        let missing: Vec<u64> = (1..=total)
+            .filter(|q| seen.seqs.binary_search(q).is_err())
+            .collect();
+        eprintln!("missing {missing:?}");
+        all.push(seen);
+    }
+    for (i, seen) in all.into_iter().enumerate() {
         assert!(seen.error.is_none(), "watcher {i}: {:?}", seen.error);
         let s = seen
             .summary
@@ -140,7 +148,10 @@ async fn watchers_on_other_servers_follow_a_session_whose_server_dies() {
         assert_eq!(
             seen.seqs.len() as u64 + skipped,
             total,
-            "watcher {i}: every seq seen or reported skipped ({skipped} skipped)"
+            "watcher {i}: every seq seen or reported skipped ({skipped} skipped; missing {:?})",
+            (1..=total)
+                .filter(|q| seen.seqs.binary_search(q).is_err())
+                .collect::<Vec<_>>()
         );
         eprintln!("watcher {i}: {} frames, {skipped} skipped", seen.seqs.len());
     }

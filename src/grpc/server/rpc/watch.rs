@@ -47,6 +47,9 @@ pub(in crate::grpc::server) async fn watch_session(
     let access = ctx
         .authorize(&request, Rpc::WatchSession, Action::Read, Scope::Read)
         .await?;
+    // Another server's relay: it must not miss frames its watchers did
+    // not see (a reader that only slows itself down).
+    let relayed = request.metadata().contains_key(relay::RELAY_HEADER);
     let r = request.into_inner();
     let mut event = access.event();
     event.session_id = r.session_id.clone();
@@ -69,6 +72,7 @@ pub(in crate::grpc::server) async fn watch_session(
             from_seq: r.from_seq,
             resume_wait: ctx.config.watch_resume_wait,
             heartbeat: HEARTBEAT,
+            backfill: relayed,
         };
         let (store, taps) = (&access.store, ctx.sessions.taps());
         let w = match Watcher::open(store, taps, &r.session_id, options).await {
