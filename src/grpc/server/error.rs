@@ -93,6 +93,12 @@ impl ServiceError {
         )
     }
 
+    /// An unknown session, or another clinic's: one answer for both, byte
+    /// for byte, whichever call asks.
+    pub fn session_not_found() -> Self {
+        Self::not_found(Reason::SessionNotFound, "session_id", "no such session")
+    }
+
     /// A seq beyond the session's frames.
     pub fn out_of_range(field: impl Into<String>, message: impl Into<String>) -> Self {
         Self::refused(Code::OutOfRange, Reason::SeqOutOfRange, field, message)

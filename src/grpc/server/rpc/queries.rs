@@ -278,9 +278,11 @@ async fn existing_session(
 ) -> Result<crate::session::SessionRecord, ServiceError> {
     event.session_id = session_id.to_owned();
     let id = required("session_id", session_id)?;
-    let s = access.store.get_session(id).await?.ok_or_else(|| {
-        ServiceError::not_found(Reason::SessionNotFound, "session_id", "no such session")
-    })?;
+    let s = access
+        .store
+        .get_session(id)
+        .await?
+        .ok_or_else(ServiceError::session_not_found)?;
     tracing::Span::current().record("calibration_id", s.calibration_id.as_str());
     access.record_patient(&s.patient_id);
     event.patient_id = s.patient_id.clone();

@@ -224,11 +224,7 @@ fn outlet(
 
 fn watch_error(e: WatchError) -> ServiceError {
     match e {
-        WatchError::NotFound => ServiceError::not_found(
-            crate::grpc::api::Reason::SessionNotFound,
-            "session_id",
-            "no such session",
-        ),
+        WatchError::NotFound => ServiceError::session_not_found(),
         e @ WatchError::OutOfRange { .. } => ServiceError::out_of_range("from_seq", e.to_string()),
         e @ WatchError::Elsewhere { .. } => ServiceError::owner_unreachable(e.to_string()),
         WatchError::Storage(e) => ServiceError::Storage(e),
