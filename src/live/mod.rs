@@ -126,7 +126,7 @@ impl Sessions {
         let tap = self
             .taps
             .attach(store.tenant(), &record.session_id, || Phase::Live);
-        tap.lock().phase = Phase::Live;
+        tap.stream_here();
         Live {
             _registered: registered,
             publisher: Publisher::new(tap),
@@ -332,6 +332,10 @@ impl Live {
                 Err(e) => return Err(e),
             }
         }
+        // Resumable from now on: its watchers learn of the end now.
+        if status != SessionStatus::Completed {
+            self.publisher.end(status, self.record.clone());
+        }
         // Gait figures: CPU over the whole session, off the async threads,
         // and a few sessions at a time (each may hold an hour of frames
         // while it is analysed; a thousand ending at once must not).
@@ -357,7 +361,10 @@ impl Live {
         };
         if figures.is_some() {
             self.record.state.figures = figures;
-            self.store.save_session(&self.record).await?;
+            if !self.store.save_ended_state(&self.record).await? {
+                info!(parent: &self.span, "resumed before its gait figures were saved; the resumed stream's end computes them");
+                return Ok(self.record);
+            }
         }
         let s = &self.record.state;
         info!(parent: &self.span, status = status.as_str(), accepted = s.accepted, rejected = s.rejected, duplicate = s.duplicate, "session saved");

@@ -59,6 +59,8 @@ pub struct TapState {
     pub phase: Phase,
     /// Fed by a relay of another server's watch, not by a session here.
     pub relayed: bool,
+    /// A session streams here: from its open until it tells its end.
+    pub streaming_here: bool,
 }
 
 impl TapState {
@@ -138,21 +140,49 @@ impl Tap {
         self.changed.notify_waiters();
     }
 
-    /// The session's stream has ended: `record` is its final save.
+    /// The session's stream here has ended: `record` is its final save.
     pub fn end(&self, status: SessionStatus, record: Option<SessionRecord>) {
-        {
-            let mut s = self.lock();
-            let record = record.map(Arc::new);
-            if let Some(last) = record.as_ref().and_then(|r| r.state.gate.seen().last()) {
-                // The final save stored every accepted frame.
-                s.durable_seq = s.durable_seq.max(last);
-            }
-            s.phase = match (status, record) {
-                (SessionStatus::Completed, Some(r)) => Phase::Completed(r),
-                (_, r) => Phase::Interrupted(r),
-            };
+        let mut s = self.lock();
+        s.streaming_here = false;
+        self.end_locked(s, status, record);
+    }
+
+    /// The end of a session streamed elsewhere, as a relay read it from the
+    /// store. Nothing changes, and `false`, while a session streams here:
+    /// it tells its own end, with figures the store may not hold yet.
+    pub fn end_relayed(&self, status: SessionStatus, record: Option<SessionRecord>) -> bool {
+        let s = self.lock();
+        if s.streaming_here {
+            return false;
         }
+        self.end_locked(s, status, record);
+        true
+    }
+
+    fn end_locked(
+        &self,
+        mut s: MutexGuard<'_, TapState>,
+        status: SessionStatus,
+        record: Option<SessionRecord>,
+    ) {
+        let record = record.map(Arc::new);
+        if let Some(last) = record.as_ref().and_then(|r| r.state.gate.seen().last()) {
+            // The final save stored every accepted frame.
+            s.durable_seq = s.durable_seq.max(last);
+        }
+        s.phase = match (status, record) {
+            (SessionStatus::Completed, Some(r)) => Phase::Completed(r),
+            (_, r) => Phase::Interrupted(r),
+        };
+        drop(s);
         self.changed.notify_waiters();
+    }
+
+    /// A session starts (or resumes) streaming here.
+    pub fn stream_here(&self) {
+        let mut s = self.lock();
+        s.phase = Phase::Live;
+        s.streaming_here = true;
     }
 }
 
@@ -190,10 +220,21 @@ impl Publisher {
         self.fresh.clear();
     }
 
-    /// The final save is done: `record` is what it saved.
+    /// The final save is done: `record` is what it saved. An interrupted
+    /// session is told twice, at its save and with its figures; the second
+    /// only amends the record, and only while no resume has taken the tap.
     pub fn end(&mut self, status: SessionStatus, record: SessionRecord) {
-        self.ended = true;
-        self.tap.end(status, Some(record));
+        if !self.ended {
+            self.ended = true;
+            self.tap.end(status, Some(record));
+            return;
+        }
+        let mut s = self.tap.lock();
+        if let Phase::Interrupted(Some(r)) = &mut s.phase
+            && r.ended_at_us == record.ended_at_us
+        {
+            *r = Arc::new(record);
+        }
     }
 }
 
@@ -259,6 +300,7 @@ impl Taps {
                 durable_seq: 0,
                 phase: phase(),
                 relayed: false,
+                streaming_here: false,
             }),
             changed: Notify::new(),
             key: key.clone(),
@@ -332,5 +374,52 @@ mod tests {
         drop(b);
         assert!(taps.find("c", "s").is_none());
         assert!(taps.0.lock().unwrap().is_empty());
+    }
+
+    /// An interrupted session resumed here: its end is told by its own
+    /// stream, with its figures, never by a relay that read the store
+    /// while the figures were being computed; and the first stream's late
+    /// figures do not bring back its interruption.
+    #[test]
+    fn a_session_streaming_here_tells_its_own_end() {
+        let taps = Taps::default();
+        let tap = taps.attach("c", "s", || Phase::Live);
+        let record = |status, ended_at_us| SessionRecord {
+            session_id: "s".into(),
+            patient_id: "p".into(),
+            calibration_id: "k".into(),
+            label: String::new(),
+            status,
+            started_at_us: 1,
+            ended_at_us: Some(ended_at_us),
+            lease_expires_us: 0,
+            state: Default::default(),
+        };
+        let mut first = Publisher::new(tap.clone());
+        tap.stream_here();
+        first.end(
+            SessionStatus::Interrupted,
+            record(SessionStatus::Interrupted, 10),
+        );
+        assert!(matches!(tap.lock().phase, Phase::Interrupted(Some(_))));
+
+        let mut resumed = Publisher::new(tap.clone());
+        tap.stream_here();
+        let stale = record(SessionStatus::Completed, 20);
+        assert!(!tap.end_relayed(SessionStatus::Completed, Some(stale)));
+        first.end(
+            SessionStatus::Interrupted,
+            record(SessionStatus::Interrupted, 10),
+        );
+        assert!(matches!(tap.lock().phase, Phase::Live));
+
+        resumed.end(
+            SessionStatus::Completed,
+            record(SessionStatus::Completed, 20),
+        );
+        assert!(matches!(&tap.lock().phase, Phase::Completed(r) if r.ended_at_us == Some(20)));
+        drop((first, resumed));
+        // Streamed elsewhere now: a relay's end counts.
+        assert!(tap.end_relayed(SessionStatus::Interrupted, None));
     }
 }

@@ -57,9 +57,24 @@ impl Store {
         Ok(())
     }
 
-    /// Saves a session's status, counts and statistics.
-    pub async fn save_session(&self, s: &SessionRecord) -> Result<()> {
-        self.save_session_with_frames(s, &[], None).await
+    /// Saves an ended session's state (its gait figures, computed after
+    /// its final save), if it is still the end that this server saved:
+    /// `false` when the session was resumed in between (the resumed
+    /// stream owns it now, and computes the figures at its own end).
+    pub async fn save_ended_state(&self, s: &SessionRecord) -> Result<bool> {
+        let updated = sqlx::query(
+            "UPDATE sessions SET state = $3 WHERE tenant_id = $1 AND session_id = $2 \
+             AND owner_id = $4 AND status = $5 AND ended_at_us = $6",
+        )
+        .bind(&self.tenant)
+        .bind(&s.session_id)
+        .bind(state_json(&s.state))
+        .bind(self.owner())
+        .bind(s.status.as_str())
+        .bind(s.ended_at_us)
+        .execute(&self.pool)
+        .await?;
+        Ok(updated.rows_affected() == 1)
     }
 
     /// Saves a session together with newly accepted frames, and an audit

@@ -35,9 +35,13 @@ async fn open_session(store: &Store, id: &str, calibration_id: &str) -> SessionR
     record
 }
 
+async fn session(store: &Store, id: &str) -> SessionRecord {
+    store.get_session(id).await.unwrap().unwrap()
+}
+
 /// A session's stored frames and accepted count.
 async fn stored(store: &Store, id: &str) -> (Vec<StoredFrame>, u64) {
-    let accepted = store.get_session(id).await.unwrap().unwrap().state.accepted;
+    let accepted = session(store, id).await.state.accepted;
     (store.load_frames(id).await.unwrap(), accepted)
 }
 
@@ -189,3 +193,54 @@ async fn a_session_is_held_by_one_server_at_a_time(b: Backend) {
 }
 
 common::both_backends!(a_session_is_held_by_one_server_at_a_time);
+
+/// An interrupted session's gait figures are saved after its final save;
+/// a resume on the same server in between owns the session, and the late
+/// figures must not write the old end over it.
+async fn late_figures_do_not_overwrite_a_resumed_session(b: Backend) {
+    use gaitq::live::open::{OpenRequest, open};
+    let Some(app) = spawn_app(b).await else {
+        return;
+    };
+    let cal = calibrate_on(&app, "p-late", &fixture("synthetic/gait_noisefree.csv")).await;
+    let start = OpenRequest {
+        patient_id: "p-late",
+        calibration_id: Some(&cal.calibration_id),
+        ..OpenRequest::default()
+    };
+    let (mut ended, _) = open(&app.store, &start, None).await.unwrap();
+    ended.status = SessionStatus::Interrupted;
+    ended.ended_at_us = Some(5_000_000);
+    ended.state.accepted = 3;
+    app.store
+        .save_session_with_frames(&ended, &frames(1..=3), None)
+        .await
+        .unwrap();
+    // No resume yet: the figures are saved.
+    // (The last timestamp stands for the figures: both are in the state.)
+    ended.state.last_timestamp_us = Some(111);
+    assert!(app.store.save_ended_state(&ended).await.unwrap());
+    let now = session(&app.store, &ended.session_id).await;
+    assert_eq!(
+        (now.status, now.state.last_timestamp_us),
+        (SessionStatus::Interrupted, Some(111))
+    );
+
+    let resume = OpenRequest {
+        resume_session_id: Some(&ended.session_id),
+        ..start
+    };
+    let (resumed, _) = open(&app.store, &resume, None).await.unwrap();
+    assert_eq!(resumed.status, SessionStatus::Open);
+    ended.state.last_timestamp_us = Some(222);
+    assert!(!app.store.save_ended_state(&ended).await.unwrap());
+    let now = session(&app.store, &ended.session_id).await;
+    assert_eq!(
+        (now.status, now.ended_at_us, now.state.last_timestamp_us),
+        (SessionStatus::Open, None, Some(111)),
+        "the resumed session is as its resume left it"
+    );
+    app.finish().await;
+}
+
+common::both_backends!(late_figures_do_not_overwrite_a_resumed_session);

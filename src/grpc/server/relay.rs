@@ -253,8 +253,10 @@ impl Relay {
                 .ok()
                 .flatten();
             match (record, owner) {
+                // Ended; unless it streamed here since, and tells its end
+                // itself.
                 (Some(r), _) if r.status == crate::session::SessionStatus::Completed => {
-                    tap.end(r.status, Some(r));
+                    tap.end_relayed(r.status, Some(r));
                     return None;
                 }
                 // Streaming here now: this server's session feeds the tap.
@@ -277,7 +279,7 @@ impl Relay {
                 }
                 (r, None) => {
                     if !matches!(tap.lock().phase, Phase::Interrupted(_)) {
-                        tap.end(crate::session::SessionStatus::Interrupted, r.clone());
+                        tap.end_relayed(crate::session::SessionStatus::Interrupted, r.clone());
                     }
                     if since.elapsed() >= self.resume_wait {
                         return None;
