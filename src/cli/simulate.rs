@@ -9,7 +9,9 @@ use std::path::PathBuf;
 
 #[derive(Debug, Args)]
 pub struct SimulateArgs {
-    /// gait, sit-to-stand or step-up.
+    /// gait, sit-to-stand, step-up, knee-rom (seated knee flexion and
+    /// extension) or hip-rom (standing hip flexion), the last two one leg
+    /// at a time.
     #[arg(long, default_value = "gait")]
     pub motion: Motion,
     /// Total length, seconds (the N-pose included).
@@ -49,6 +51,16 @@ pub struct SimulateArgs {
     /// stride behind flexion).
     #[arg(long)]
     pub measured_hip_adduction: bool,
+    /// knee-rom and hip-rom: the mean peak flexion, degrees.
+    #[arg(long, default_value_t = 105.0)]
+    pub rom_peak_deg: f64,
+    /// knee-rom and hip-rom: the mean lag of extension after a peak, degrees.
+    #[arg(long, default_value_t = 5.0)]
+    pub rom_lag_deg: f64,
+    /// knee-rom and hip-rom: each repetition's peak is drawn from the mean ±this, its lag
+    /// from ±a quarter of this, degrees.
+    #[arg(long, default_value_t = 8.0)]
+    pub rom_spread_deg: f64,
     /// Gait's ankle curves scaled: dorsiflexion, inversion, internal rotation.
     #[arg(long, value_parser = three, default_value = "1,1,1")]
     pub ankle_scale: [f64; 3],
@@ -111,6 +123,12 @@ pub fn simulate(a: SimulateArgs) -> Result<()> {
         ankle: gaitq::sim::AnkleVariant {
             scale: a.ankle_scale,
             shift: a.ankle_shift,
+        },
+        rom: gaitq::sim::RomDraw {
+            peak_deg: a.rom_peak_deg,
+            lag_deg: a.rom_lag_deg,
+            spread_deg: a.rom_spread_deg,
+            seed: a.seed,
         },
         mag_offset_deg: a.mag_offset_deg,
         mag_offset_fixed: a.mag_offset_fixed,

@@ -2,18 +2,21 @@
 //! frames.
 
 use crate::kinematics::FrameAngles;
-use crate::kinematics::gait::SessionFigures;
+use crate::kinematics::gait::{Exercise, ExerciseFigures};
 use crate::storage::StoredFrame;
 
 /// The gait figures cover at most the last this many frames of a session
 /// (an hour at 100 Hz), which bounds the memory and time they take.
 pub(super) const MAX_ANALYSIS_FRAMES: usize = 360_000;
 
-/// The session's gait figures, or repetitions, from its frames.
-pub(super) fn session_figures(frames: &[StoredFrame]) -> Option<SessionFigures> {
+/// The session's figures for its exercise, from its frames; `None` when
+/// their time stamps do not increase (they cannot give durations).
+pub(super) fn session_figures(
+    exercise: Option<Exercise>,
+    frames: &[StoredFrame],
+) -> Option<ExerciseFigures> {
     let times: Vec<f64> = frames.iter().map(|f| f.timestamp_us as f64 / 1e6).collect();
     if times.windows(2).any(|w| w[1] <= w[0]) {
-        // Time stamps that do not increase cannot give durations.
         return None;
     }
     let angles: Vec<FrameAngles> = frames.iter().map(StoredFrame::angles).collect();
@@ -24,5 +27,10 @@ pub(super) fn session_figures(frames: &[StoredFrame]) -> Option<SessionFigures> 
             (l, r)
         })
         .unzip();
-    SessionFigures::of(&times, [&left, &right], &angles)
+    Some(ExerciseFigures::of(
+        exercise,
+        &times,
+        [&left, &right],
+        &angles,
+    ))
 }

@@ -113,8 +113,7 @@ impl Sessions {
         span: Span,
         close_audit: Option<AuditEvent>,
     ) -> Live {
-        // Sessions that start together spread their first checkpoint over
-        // the interval instead of writing all at once.
+        // Sessions that start together spread their first checkpoints.
         let next_checkpoint = self
             .limits
             .checkpoint_every
@@ -314,8 +313,7 @@ impl Live {
             );
             e
         });
-        // A database that is down for a moment gets a few seconds to come
-        // back before the stream's end is given up on.
+        // A database down for a moment gets a few seconds to come back.
         let mut delay = Duration::from_millis(500);
         loop {
             match self
@@ -349,7 +347,8 @@ impl Live {
                 Ok(mut frames) => {
                     let excess = frames.len().saturating_sub(MAX_ANALYSIS_FRAMES);
                     frames.drain(..excess);
-                    tokio::task::spawn_blocking(move || session_figures(&frames))
+                    let exercise = self.record.state.exercise;
+                    tokio::task::spawn_blocking(move || session_figures(exercise, &frames))
                         .await
                         .unwrap_or(None)
                 }
@@ -359,8 +358,9 @@ impl Live {
                 }
             }
         };
-        if figures.is_some() {
-            self.record.state.figures = figures;
+        if let Some(f) = figures {
+            self.record.state.figures = f.figures;
+            self.record.state.exercise_mismatch = f.mismatch;
             if !self.store.save_ended_state(&self.record).await? {
                 info!(parent: &self.span, "resumed before its gait figures were saved; the resumed stream's end computes them");
                 return Ok(self.record);

@@ -4,6 +4,7 @@
 //! resolved before anything is written, so a refused open changes nothing.
 
 use crate::kinematics::StreamSolver;
+use crate::kinematics::gait::Exercise;
 use crate::model::PatientId;
 use crate::session::{SessionRecord, SessionState, SessionStatus};
 use crate::storage::{AuditEvent, StorageError, Store, StoredCalibration};
@@ -18,6 +19,9 @@ pub struct OpenRequest<'a> {
     pub calibration_id: Option<&'a str>,
     /// An interrupted session to resume instead of a new one.
     pub resume_session_id: Option<&'a str>,
+    /// What the patient does (`None`: detected from the movement). A
+    /// resume may repeat its session's exercise, not change it.
+    pub exercise: Option<Exercise>,
 }
 
 /// Why a session could not be opened. `field` names the request field at
@@ -145,7 +149,10 @@ async fn create(
         started_at_us: now_us(),
         ended_at_us: None,
         lease_expires_us: now_us() + store.lease().duration.as_micros() as i64,
-        state: SessionState::default(),
+        state: SessionState {
+            exercise: req.exercise,
+            ..SessionState::default()
+        },
     };
     store
         .create_session(&record, row_of(audit, &record).as_ref())
@@ -187,6 +194,17 @@ async fn resume(
     }
     if record.status != SessionStatus::Interrupted {
         return Err(not_resumable(record.status));
+    }
+    if let Some(asked) = req.exercise
+        && Some(asked) != record.state.exercise
+    {
+        return Err(OpenError::Invalid {
+            field: "exercise",
+            message: format!(
+                "{asked}: the session was started for {}",
+                record.state.exercise.map_or("no exercise", |e| e.name())
+            ),
+        });
     }
     // The calibration first: a failure here leaves the session interrupted,
     // and so still resumable.

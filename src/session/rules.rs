@@ -138,6 +138,11 @@ pub struct SessionState {
     /// Walking calibrations: every joint's heading correction at the last
     /// save.
     pub heading: Option<[crate::kinematics::heading::JointHeading; 6]>,
+    /// The exercise the session was started for (`None`: detected).
+    pub exercise: Option<crate::kinematics::gait::Exercise>,
+    /// Why the figures are not what the exercise asked for: its movement
+    /// contradicted it.
+    pub exercise_mismatch: Option<String>,
 }
 
 /// One frame's result in a session.

@@ -10,9 +10,11 @@
 pub mod goniometer;
 pub mod motion;
 mod rng;
+pub mod rom;
 
 pub use motion::{AnkleVariant, Motion, Pose};
 pub use rng::Rng;
+pub use rom::RomDraw;
 
 use crate::kinematics::angles::joint_rotation;
 use crate::kinematics::rotation::elementary;
@@ -55,6 +57,9 @@ pub struct SimOptions {
     pub measured_hip_adduction: bool,
     /// How gait's ankles move ([`AnkleVariant`]).
     pub ankle: AnkleVariant,
+    /// The range-of-motion exercises' peaks and lags ([`RomDraw`], with
+    /// a seed of its own).
+    pub rom: RomDraw,
     /// What each sensor's fusion believes north to be: its heading offset
     /// is drawn uniformly from ±this many degrees (180: any heading).
     pub mag_offset_deg: f64,
@@ -90,6 +95,7 @@ impl Default for SimOptions {
             lopsided: false,
             measured_hip_adduction: false,
             ankle: AnkleVariant::default(),
+            rom: RomDraw::default(),
             mag_offset_deg: 0.0,
             mag_offset_fixed: false,
             mag_drift_deg_per_min: 0.0,
@@ -175,6 +181,7 @@ pub fn simulate(opt: &SimOptions) -> Simulation {
                 lopsided: opt.lopsided,
                 measured_hip_adduction: opt.measured_hip_adduction,
                 ankle: opt.ankle,
+                rom: opt.rom,
             },
         );
         pose.scale(still_weight);

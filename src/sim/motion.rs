@@ -1,6 +1,7 @@
 //! Clinical angle curves for the simulated exercises. Each starts with the
 //! N-pose (every angle 0) and blends into the motion over one second.
 
+use super::rom::{self, RomDraw};
 use std::f64::consts::TAU;
 use std::fmt;
 use std::str::FromStr;
@@ -14,10 +15,21 @@ pub enum Motion {
     SitToStand,
     /// Stepping onto a stool with the right leg and back, every 4 s.
     StepUp,
+    /// Seated knee flexion and extension, one leg at a time, each
+    /// repetition with its own peak and lag ([`RomDraw`]).
+    KneeRom,
+    /// Standing hip flexion with the knee bent, one leg at a time.
+    HipRom,
 }
 
 impl Motion {
-    pub const ALL: [Motion; 3] = [Motion::Gait, Motion::SitToStand, Motion::StepUp];
+    pub const ALL: [Motion; 5] = [
+        Motion::Gait,
+        Motion::SitToStand,
+        Motion::StepUp,
+        Motion::KneeRom,
+        Motion::HipRom,
+    ];
     pub const GAIT_STRIDE_S: f64 = 1.1;
 
     pub const fn name(self) -> &'static str {
@@ -25,6 +37,8 @@ impl Motion {
             Motion::Gait => "gait",
             Motion::SitToStand => "sit-to-stand",
             Motion::StepUp => "step-up",
+            Motion::KneeRom => "knee-rom",
+            Motion::HipRom => "hip-rom",
         }
     }
 
@@ -34,6 +48,7 @@ impl Motion {
             Motion::Gait => Self::GAIT_STRIDE_S,
             Motion::SitToStand => 5.0,
             Motion::StepUp => 4.0,
+            Motion::KneeRom | Motion::HipRom => rom::CYCLE_S,
         }
     }
 
@@ -54,6 +69,14 @@ impl Motion {
             Motion::Gait => gait(phase, &variant),
             Motion::SitToStand => sit_to_stand(phase),
             Motion::StepUp => step_up(phase),
+            Motion::KneeRom => Pose {
+                pelvis: [0.0; 3],
+                joints: rom::knee_rom(since, &variant.rom),
+            },
+            Motion::HipRom => Pose {
+                pelvis: [0.0; 3],
+                joints: rom::hip_rom(since, &variant.rom),
+            },
         };
         if variant.lopsided {
             pose.joints[RH][2] += 8.0;
@@ -79,11 +102,14 @@ impl FromStr for Motion {
         Motion::ALL
             .into_iter()
             .find(|m| m.name() == s || m.name().replace('-', "_") == s)
-            .ok_or_else(|| format!("unknown motion `{s}` (gait, sit-to-stand, step-up)"))
+            .ok_or_else(|| {
+                format!("unknown motion `{s}` (gait, sit-to-stand, step-up, knee-rom, hip-rom)")
+            })
     }
 }
 
-/// How the secondary motions differ from the plain curves.
+/// How the secondary motions (and the range-of-motion repetitions)
+/// differ from the plain curves.
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
 pub struct Variant {
     /// One-sided secondary motions with a non-zero mean on the right leg
@@ -98,6 +124,8 @@ pub struct Variant {
     pub measured_hip_adduction: bool,
     /// How gait's ankles move.
     pub ankle: AnkleVariant,
+    /// The range-of-motion exercises' repetitions.
+    pub rom: RomDraw,
 }
 
 /// Gait's ankle curves (dorsiflexion, inversion, internal rotation), each

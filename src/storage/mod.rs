@@ -13,6 +13,7 @@ mod migrations;
 mod patients;
 mod records;
 mod servers;
+mod session_body;
 mod sessions;
 mod url;
 

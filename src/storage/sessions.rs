@@ -1,7 +1,7 @@
 //! Sessions: status, counts and the JSON body that lets them resume.
 
 use super::audit::{self, AuditEvent};
-use super::records::SessionBody;
+use super::session_body::SessionBody;
 use super::{Cursor, FRAME_BYTES, Result, StorageError, Store, StoredFrame};
 use crate::session::{SessionRecord, SessionStatus};
 use crate::sys::clock::now_us;

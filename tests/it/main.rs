@@ -4,6 +4,7 @@
 mod cli;
 mod cluster;
 mod errors;
+mod exercises;
 mod faults;
 mod formats;
 mod gait;

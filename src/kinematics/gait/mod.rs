@@ -17,10 +17,14 @@
 //! et al. 2004.)
 
 mod events;
+mod exercise;
 mod repetitions;
+mod rom;
 
 pub use events::{SideEvents, detect_events, sagittal_angular_velocity};
+pub use exercise::{Exercise, ExerciseFigures};
 pub use repetitions::{count_repetitions, repetitions};
+pub use rom::{BestMeanLast, RomRepetition, RomSide, range_of_motion};
 
 use super::metrics::interpolate;
 use super::{AngleKind, FrameAngles, Joint, JointKind, Quat, Side};
@@ -205,6 +209,12 @@ pub enum SessionFigures {
         joint: Joint,
         count: usize,
     },
+    /// A range-of-motion exercise of the hips or knees: each side's
+    /// repetitions (`None`: that side's flexion did not move).
+    RangeOfMotion {
+        kind: JointKind,
+        sides: [Option<RomSide>; 2],
+    },
 }
 
 #[derive(Clone, Debug, PartialEq)]
@@ -218,26 +228,32 @@ pub struct SideFigures {
 }
 
 impl SessionFigures {
+    /// Today's detection: walking if both sides have strides, otherwise
+    /// the repetitions of the joint that moves most.
     pub fn of(
         times: &[f64],
         shanks: [&[Option<Quat>]; 2],
         angles: &[FrameAngles],
     ) -> Option<SessionFigures> {
         if let Some(g) = analyze(times, shanks, angles) {
-            let side = |s: &SideGait| SideFigures {
-                strides: s.strides,
-                stride_time_mean_s: s.stride_time_mean_s,
-                stride_time_cv_pct: s.stride_time_cv_pct,
-                stance_fraction: s.stance_fraction,
-                events: s.events.clone(),
-            };
-            return Some(SessionFigures::Gait {
-                cadence_steps_per_min: g.cadence_steps_per_min,
-                sides: [side(&g.left), side(&g.right)],
-                rom_symmetry_pct: g.rom_symmetry_pct,
-            });
+            return Some(SessionFigures::gait(&g));
         }
         repetitions(angles).map(|(joint, count)| SessionFigures::Repetitions { joint, count })
+    }
+
+    fn gait(g: &GaitAnalysis) -> SessionFigures {
+        let side = |s: &SideGait| SideFigures {
+            strides: s.strides,
+            stride_time_mean_s: s.stride_time_mean_s,
+            stride_time_cv_pct: s.stride_time_cv_pct,
+            stance_fraction: s.stance_fraction,
+            events: s.events.clone(),
+        };
+        SessionFigures::Gait {
+            cadence_steps_per_min: g.cadence_steps_per_min,
+            sides: [side(&g.left), side(&g.right)],
+            rom_symmetry_pct: g.rom_symmetry_pct,
+        }
     }
 }
 

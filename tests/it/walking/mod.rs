@@ -19,8 +19,8 @@ use gaitq::grpc::pb;
 use gaitq::kinematics::CalibrationOptions;
 use gaitq::sim::{Motion, SimOptions, simulate};
 
-const NPOSE_S: f64 = 2.0;
-const WALK_S: f64 = 20.0;
+pub(crate) const NPOSE_S: f64 = 2.0;
+pub(crate) const WALK_S: f64 = 20.0;
 /// 1° of noise per sensor: the RMS angle of each sample's error rotation.
 const NOISE_RMS_DEG: f64 = 1.0;
 
@@ -97,7 +97,7 @@ fn as_on_the_wire(rec: &gaitq::model::Recording) -> gaitq::model::Recording {
 }
 
 /// A walking calibration of `patient` over gRPC on `window` of `rec`.
-async fn calibrate_walking(
+pub(crate) async fn calibrate_walking(
     app: &TestApp,
     patient: &str,
     rec: &gaitq::model::Recording,

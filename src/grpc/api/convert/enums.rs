@@ -4,6 +4,7 @@
 //! its meaning (`CALIBRATION_METHOD_UNSPECIFIED` is the N-pose method).
 
 use crate::grpc::pb;
+use crate::kinematics::gait::Exercise;
 use crate::kinematics::heading::HeadingState;
 use crate::kinematics::{CalibrationMethod, LegHeadings};
 use crate::session::SessionStatus;
@@ -56,6 +57,32 @@ impl From<SessionStatus> for pb::SessionStatus {
             SessionStatus::Interrupted => pb::SessionStatus::Interrupted,
         }
     }
+}
+
+impl From<Exercise> for pb::Exercise {
+    fn from(e: Exercise) -> Self {
+        match e {
+            Exercise::Gait => pb::Exercise::Gait,
+            Exercise::SitToStand => pb::Exercise::SitToStand,
+            Exercise::StepUp => pb::Exercise::StepUp,
+            Exercise::KneeFlexionRom => pb::Exercise::KneeFlexionRom,
+            Exercise::HipFlexionRom => pb::Exercise::HipFlexionRom,
+        }
+    }
+}
+
+/// The exercise of a wire value: `None` for unspecified, `Err` for one
+/// this server does not know.
+pub fn exercise(v: i32) -> Result<Option<Exercise>, i32> {
+    Ok(Some(match pb::Exercise::try_from(v) {
+        Ok(pb::Exercise::Unspecified) => return Ok(None),
+        Ok(pb::Exercise::Gait) => Exercise::Gait,
+        Ok(pb::Exercise::SitToStand) => Exercise::SitToStand,
+        Ok(pb::Exercise::StepUp) => Exercise::StepUp,
+        Ok(pb::Exercise::KneeFlexionRom) => Exercise::KneeFlexionRom,
+        Ok(pb::Exercise::HipFlexionRom) => Exercise::HipFlexionRom,
+        Err(_) => return Err(v),
+    }))
 }
 
 /// The session status of a wire value.

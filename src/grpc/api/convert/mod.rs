@@ -11,7 +11,7 @@ mod session;
 
 pub use audit::audit_event;
 pub use calibration::{calibration, reference_pose};
-pub use enums::{calibration_method, heading_state, leg_headings, session_status};
+pub use enums::{calibration_method, exercise, heading_state, leg_headings, session_status};
 pub use frames::{
     aligned_frame, angle_frame, joint_angles, quaternion, stored_angle_frame, stored_from_wire,
     wire_angles,

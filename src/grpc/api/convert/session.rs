@@ -2,7 +2,7 @@
 //! the gait figures or repetitions, and the heading states.
 
 use crate::grpc::pb;
-use crate::kinematics::gait::{SessionFigures, SideFigures};
+use crate::kinematics::gait::{BestMeanLast, RomSide, SessionFigures, SideFigures};
 use crate::kinematics::heading::{HeadingState, JointHeading};
 use crate::kinematics::{AngleKind, Joint};
 use crate::session::{SessionRecord, SessionState};
@@ -71,6 +71,49 @@ pub fn session_summary(s: &SessionRecord) -> pb::SessionSummary {
                 .filter(|j| j.state == HeadingState::Undetermined)
                 .count() as u32
         }),
+        exercise: s.state.exercise.map(|e| pb::Exercise::from(e) as i32),
+        range_of_motion: match &s.state.figures {
+            Some(SessionFigures::RangeOfMotion { kind, sides }) => {
+                let side = |r: &Option<RomSide>| {
+                    let r = r.as_ref()?;
+                    let undetermined = s.state.heading.as_ref().is_some_and(|h| {
+                        h[Joint::new(r.side, *kind).index()].state == HeadingState::Undetermined
+                    });
+                    Some(rom_side(r, undetermined))
+                };
+                Some(pb::RangeOfMotion {
+                    joint: kind.name().to_owned(),
+                    left: side(&sides[0]),
+                    right: side(&sides[1]),
+                })
+            }
+            _ => None,
+        },
+        exercise_mismatch: s.state.exercise_mismatch.clone(),
+    }
+}
+
+fn rom_side(r: &RomSide, undetermined: bool) -> pb::RomSide {
+    let bml = |b: Option<BestMeanLast>| {
+        b.map(|b| pb::BestMeanLast {
+            best: b.best,
+            mean: b.mean,
+            last: b.last,
+        })
+    };
+    pb::RomSide {
+        repetitions: r
+            .repetitions
+            .iter()
+            .map(|x| pb::RomRepetition {
+                peak_at_s: x.peak_at_s,
+                peak_flexion: x.peak_flexion,
+                extension: x.extension,
+            })
+            .collect(),
+        peak_flexion: bml(r.peak()),
+        extension: bml(r.extension()),
+        undetermined,
     }
 }
 

@@ -66,6 +66,15 @@ async fn open_session(
     if start.resume_session_id.is_some() {
         event.action = Action::Update;
     }
+    let exercise = match start.exercise.map(convert::exercise) {
+        None => None,
+        Some(Ok(e)) => e,
+        Some(Err(v)) => {
+            return Err(
+                ServiceError::invalid("start.exercise", format!("unknown exercise {v}")).into(),
+            );
+        }
+    };
     let span = tracing::Span::current();
     let (record, solver) = open(
         &access.store,
@@ -74,6 +83,7 @@ async fn open_session(
             label: &start.label,
             calibration_id: start.calibration_id.as_deref(),
             resume_session_id: start.resume_session_id.as_deref(),
+            exercise,
         },
         Some(&*event),
     )
