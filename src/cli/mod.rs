@@ -12,6 +12,7 @@ mod dev_credentials;
 mod health;
 mod json_log;
 mod load;
+mod progress;
 mod replay;
 mod report;
 mod serve;
@@ -66,6 +67,8 @@ enum Command {
     DevCredentials(dev_credentials::DevCredentialsArgs),
     /// Follow a session live: each joint's angles, counts, heading states (until it ends).
     Watch(watch::WatchArgs),
+    /// A patient's sessions over weeks: figures, trends per week, adherence per 30 days.
+    Progress(progress::ProgressArgs),
     /// Ask a server's health service whether it serves (exit 0 only if it does).
     Health(health::HealthArgs),
 }
@@ -103,6 +106,7 @@ pub fn main() -> ExitCode {
         Command::DevCredentials(args) => dev_credentials::dev_credentials(args),
         Command::Health(args) => health::health(args),
         Command::Watch(args) => watch::watch(args),
+        Command::Progress(args) => progress::progress(args),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

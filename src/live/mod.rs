@@ -17,9 +17,8 @@ use crate::storage::{
     Action, AuditEvent, CheckpointResult, CheckpointWriter, PendingCheckpoint, StorageError, Store,
     StoredFrame,
 };
-use crate::sys::clock::now_us;
+use crate::sys::clock::{Clock, now_us};
 use crate::sys::metrics::Metrics;
-use figures::{MAX_ANALYSIS_FRAMES, session_figures};
 use lease::{LiveSet, Registered, Renewer, renew_leases};
 use std::sync::Arc;
 use std::time::{Duration, Instant};
@@ -41,6 +40,8 @@ pub struct Sessions {
     limits: Limits,
     /// What this server's sessions show their watchers.
     taps: Taps,
+    /// What sessions are dated by.
+    clock: Clock,
 }
 
 /// When a live session checkpoints, and how much it may hold unsaved.
@@ -76,6 +77,7 @@ impl Sessions {
         metrics: Arc<Metrics>,
         limits: Limits,
         advertise: Option<String>,
+        clock: Clock,
     ) -> Sessions {
         // Sessions spread their checkpoints over the interval, so a round
         // gathers about a twentieth of the open sessions.
@@ -94,7 +96,13 @@ impl Sessions {
             figures: Arc::new(Semaphore::new(cores)),
             limits,
             taps: Taps::default(),
+            clock,
         }
+    }
+
+    /// What this server's sessions are dated by.
+    pub fn clock(&self) -> &Clock {
+        &self.clock
     }
 
     /// The taps of the sessions streaming (or watched) here.
@@ -293,7 +301,7 @@ impl Live {
             warn!(parent: &self.span, error = %e, "a checkpoint failed; its frames go with the final save");
         }
         self.record.status = status;
-        self.record.ended_at_us = Some(now_us());
+        self.record.ended_at_us = Some(self.shared.clock.now_us());
         self.record.state.heading = self.solver.heading();
         // Everything accepted is saved first: a process killed while the
         // figures are computed loses the figures, never frames or counts.
@@ -334,30 +342,8 @@ impl Live {
         if status != SessionStatus::Completed {
             self.publisher.end(status, self.record.clone());
         }
-        // Gait figures: CPU over the whole session, off the async threads,
-        // and a few sessions at a time (each may hold an hour of frames
-        // while it is analysed; a thousand ending at once must not).
-        let figures = {
-            let _turn = self.shared.figures.acquire().await;
-            match self
-                .store
-                .load_frames_tail(&self.record.session_id, MAX_ANALYSIS_FRAMES)
-                .await
-            {
-                Ok(mut frames) => {
-                    let excess = frames.len().saturating_sub(MAX_ANALYSIS_FRAMES);
-                    frames.drain(..excess);
-                    let exercise = self.record.state.exercise;
-                    tokio::task::spawn_blocking(move || session_figures(exercise, &frames))
-                        .await
-                        .unwrap_or(None)
-                }
-                Err(e) => {
-                    warn!(parent: &self.span, error = %e, "stored frames unreadable; the summary has no gait figures");
-                    None
-                }
-            }
-        };
+        let figures =
+            figures::of_stored(&self.shared.figures, &self.store, &self.record, &self.span).await;
         if let Some(f) = figures {
             self.record.state.figures = f.figures;
             self.record.state.exercise_mismatch = f.mismatch;

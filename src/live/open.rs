@@ -8,10 +8,10 @@ use crate::kinematics::gait::Exercise;
 use crate::model::PatientId;
 use crate::session::{SessionRecord, SessionState, SessionStatus};
 use crate::storage::{AuditEvent, StorageError, Store, StoredCalibration};
-use crate::sys::clock::now_us;
+use crate::sys::clock::{Clock, now_us};
 
 /// What a stream asks for when it opens a session.
-#[derive(Clone, Copy, Debug, Default)]
+#[derive(Clone, Debug, Default)]
 pub struct OpenRequest<'a> {
     pub patient_id: &'a str,
     pub label: &'a str,
@@ -22,6 +22,8 @@ pub struct OpenRequest<'a> {
     /// What the patient does (`None`: detected from the movement). A
     /// resume may repeat its session's exercise, not change it.
     pub exercise: Option<Exercise>,
+    /// What a new session's start is dated by.
+    pub clock: Clock,
 }
 
 /// Why a session could not be opened. `field` names the request field at
@@ -146,7 +148,7 @@ async fn create(
         calibration_id: cal.calibration_id.clone(),
         label: req.label.to_owned(),
         status: SessionStatus::Open,
-        started_at_us: now_us(),
+        started_at_us: req.clock.now_us(),
         ended_at_us: None,
         lease_expires_us: now_us() + store.lease().duration.as_micros() as i64,
         state: SessionState {

@@ -1,8 +1,10 @@
 //! A joint-angle session as an entity: the rules its frames follow
-//! (`rules`) and what is kept of it (`record`). Pure: below the storage
+//! (`rules`), what is kept of it (`record`), and a patient's progress over
+//! their sessions (`progress`). Pure: below the storage
 //! that keeps it; its opening and live life are in [`crate::live`]. No
 //! protobuf here: the gRPC layer converts at its edge.
 
+pub mod progress;
 mod record;
 mod rules;
 

@@ -11,6 +11,7 @@ mod checkpoints;
 mod frames;
 mod migrations;
 mod patients;
+mod progress;
 mod records;
 mod servers;
 mod session_body;
@@ -20,6 +21,7 @@ mod url;
 pub use audit::{Action, AuditEvent, AuditFilter};
 pub use checkpoints::{CheckpointResult, CheckpointWriter, PendingCheckpoint};
 pub use frames::{FRAME_BYTES, StoredFrame};
+pub use progress::CalibrationQuality;
 pub use records::StoredCalibration;
 pub use url::{Backend, DatabaseUrl};
 

@@ -291,7 +291,7 @@ fn state_json(s: &crate::session::SessionState) -> String {
     serde_json::to_string(&SessionBody::new(s)).expect("plain data serializes")
 }
 
-fn session_from_row(r: &AnyRow) -> Result<SessionRecord> {
+pub(super) fn session_from_row(r: &AnyRow) -> Result<SessionRecord> {
     let session_id: String = r.try_get(0)?;
     let corrupt = |reason: String| StorageError::Corrupt {
         what: "session",

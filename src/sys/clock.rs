@@ -1,6 +1,42 @@
 //! Wall-clock time as Unix microseconds, and RFC 3339 text for the API.
 
+use std::sync::Arc;
+use std::sync::atomic::{AtomicI64, Ordering};
 use std::time::{SystemTime, UNIX_EPOCH};
+
+/// The time a server dates its sessions by: the system's (the default), or
+/// one that a test sets, so that weeks of sessions need no waiting.
+#[derive(Clone, Debug, Default)]
+pub struct Clock(Option<Arc<AtomicI64>>);
+
+impl Clock {
+    pub fn system() -> Clock {
+        Clock(None)
+    }
+
+    /// A clock that stands at `us` until it is set.
+    pub fn manual(us: i64) -> Clock {
+        Clock(Some(Arc::new(AtomicI64::new(us))))
+    }
+
+    pub fn now_us(&self) -> i64 {
+        match &self.0 {
+            None => now_us(),
+            Some(t) => t.load(Ordering::Relaxed),
+        }
+    }
+
+    /// Sets a manual clock (and every clone of it).
+    ///
+    /// # Panics
+    /// On the system clock, which no one sets.
+    pub fn set(&self, us: i64) {
+        self.0
+            .as_ref()
+            .expect("only a manual clock is set")
+            .store(us, Ordering::Relaxed);
+    }
+}
 
 pub fn now_us() -> i64 {
     SystemTime::now()

@@ -12,6 +12,7 @@ mod invariance;
 mod metrics;
 mod phi;
 mod process;
+mod progress;
 mod security;
 mod service;
 mod storage;

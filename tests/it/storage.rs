@@ -146,7 +146,7 @@ async fn a_session_is_held_by_one_server_at_a_time(b: Backend) {
     let (held, _) = open(&a, &start, None).await.unwrap();
     let resume = OpenRequest {
         resume_session_id: Some(&held.session_id),
-        ..start
+        ..start.clone()
     };
     match open(&b2, &resume, None).await {
         Err(e @ OpenError::Held { .. }) => {
@@ -176,7 +176,7 @@ async fn a_session_is_held_by_one_server_at_a_time(b: Backend) {
     assert_eq!(seen.status, SessionStatus::Interrupted);
     let resume_lapsed = OpenRequest {
         resume_session_id: Some(&lapsed.session_id),
-        ..start
+        ..start.clone()
     };
     let (taken, _) = open(&b2, &resume_lapsed, None).await.unwrap();
     assert_eq!(taken.status, SessionStatus::Open);
@@ -228,7 +228,7 @@ async fn late_figures_do_not_overwrite_a_resumed_session(b: Backend) {
 
     let resume = OpenRequest {
         resume_session_id: Some(&ended.session_id),
-        ..start
+        ..start.clone()
     };
     let (resumed, _) = open(&app.store, &resume, None).await.unwrap();
     assert_eq!(resumed.status, SessionStatus::Open);

@@ -9,11 +9,15 @@
 mod decode;
 mod gateway;
 pub mod load;
+mod progress;
 mod reads;
 pub mod requests;
 mod views;
 
 pub use gateway::{ReplayOptions, ReplayOutcome, replay};
+pub use progress::{
+    PeriodInfo, ProgressQuery, ProgressReport, ProgressRowInfo, TrendInfo, fetch_progress,
+};
 pub use reads::{
     fetch_calibration, fetch_session, fetch_session_angles, health, stored_session, watch_session,
 };

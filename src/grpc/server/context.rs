@@ -9,7 +9,7 @@ use crate::grpc::api::Reason;
 use crate::live::{Limits, Sessions};
 use crate::model::ActorKind;
 use crate::storage::{Action, AuditEvent, Store};
-use crate::sys::clock::now_us;
+use crate::sys::clock::{Clock, now_us};
 use crate::sys::metrics::{Method as MethodLabel, MethodCode, Metrics, RefusalReason};
 use std::sync::Arc;
 use std::time::Duration;
@@ -51,6 +51,9 @@ pub struct ServerConfig {
     pub watch_resume_wait: Duration,
     /// This server's metrics (a registry of its own).
     pub metrics: Arc<Metrics>,
+    /// What sessions are dated by, and what "now" is to the reads; the
+    /// system clock but in tests.
+    pub clock: Clock,
 }
 
 /// The server's certificate and key, and the CA of the client
@@ -90,6 +93,7 @@ impl Default for ServerConfig {
             watch_resume_wait: Duration::from_secs(60),
             advertise_addr: None,
             metrics: Arc::new(Metrics::new()),
+            clock: Clock::system(),
         }
     }
 }
@@ -116,6 +120,7 @@ impl Context {
                     max_unsaved_frames: config.max_unsaved_frames,
                 },
                 config.advertise_addr.clone(),
+                config.clock.clone(),
             ),
             store,
             config,

@@ -14,6 +14,7 @@ pub enum Rpc {
     GetSessionAngles,
     WatchSession,
     ListSessions,
+    GetPatientProgress,
     ListAuditEvents,
 }
 
@@ -31,6 +32,7 @@ impl Rpc {
             Rpc::GetSessionAngles => "GetSessionAngles",
             Rpc::WatchSession => "WatchSession",
             Rpc::ListSessions => "ListSessions",
+            Rpc::GetPatientProgress => "GetPatientProgress",
             Rpc::ListAuditEvents => "ListAuditEvents",
         }
     }
@@ -79,6 +81,7 @@ mod tests {
             Rpc::GetSessionAngles,
             Rpc::WatchSession,
             Rpc::ListSessions,
+            Rpc::GetPatientProgress,
             Rpc::ListAuditEvents,
         ];
         assert_eq!(methods.len(), ours.len(), "{methods:?}");

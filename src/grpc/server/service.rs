@@ -5,7 +5,7 @@
 
 use super::context::Context;
 use super::method::Rpc;
-use super::rpc::{align, calibrate, joint_angles, queries, watch};
+use super::rpc::{align, calibrate, joint_angles, progress, queries, watch};
 use super::telemetry;
 use crate::grpc::pb::{self, gait_service_server::GaitService};
 use tonic::{Request, Response, Status, Streaming};
@@ -130,6 +130,18 @@ impl GaitService for GaitServiceImpl {
         request: Request<pb::ListSessionsRequest>,
     ) -> Result<Response<pb::ListSessionsResponse>, Status> {
         handle!(self, Rpc::ListSessions, request, queries::list_sessions)
+    }
+
+    async fn get_patient_progress(
+        &self,
+        request: Request<pb::GetPatientProgressRequest>,
+    ) -> Result<Response<pb::PatientProgress>, Status> {
+        handle!(
+            self,
+            Rpc::GetPatientProgress,
+            request,
+            progress::get_patient_progress
+        )
     }
 
     async fn list_audit_events(

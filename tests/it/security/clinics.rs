@@ -96,6 +96,27 @@ async fn another_clinics_ids_are_not_found_like_missing_ones(b: Backend) {
         (p_foreign.code(), p_foreign.message(), p_foreign.details()),
         (p_missing.code(), p_missing.message(), p_missing.details())
     );
+    // And a patient's progress.
+    let progress = |patient: &str| pb::GetPatientProgressRequest {
+        patient_id: patient.into(),
+        ..Default::default()
+    };
+    let (g_foreign, g_missing) = {
+        let _one_at_a_time = crate::progress::CALLS.lock().await;
+        (
+            a.get_patient_progress(progress("p-of-b"))
+                .await
+                .unwrap_err(),
+            a.get_patient_progress(progress("p-nobody"))
+                .await
+                .unwrap_err(),
+        )
+    };
+    assert_eq!(g_foreign.code(), Code::NotFound);
+    assert_eq!(
+        (g_foreign.message(), g_foreign.details()),
+        (g_missing.message(), g_missing.details())
+    );
     // B still sees its own.
     let own = b_client
         .get_session(pb::GetSessionRequest {

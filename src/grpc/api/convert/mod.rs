@@ -7,6 +7,7 @@ mod audit;
 mod calibration;
 mod enums;
 mod frames;
+mod progress;
 mod session;
 
 pub use audit::audit_event;
@@ -16,6 +17,7 @@ pub use frames::{
     aligned_frame, angle_frame, joint_angles, quaternion, stored_angle_frame, stored_from_wire,
     wire_angles,
 };
+pub use progress::{adherence_period, figure_trend, progress_row};
 pub use session::{RelayedUpdate, joint_headings, relayed_update, session_summary, watch_update};
 
 /// A wire value the domain refuses: the field at fault (relative to the

@@ -84,6 +84,7 @@ async fn open_session(
             calibration_id: start.calibration_id.as_deref(),
             resume_session_id: start.resume_session_id.as_deref(),
             exercise,
+            clock: svc.sessions.clock().clone(),
         },
         Some(&*event),
     )

@@ -3,5 +3,6 @@
 pub(super) mod align;
 pub(super) mod calibrate;
 pub(super) mod joint_angles;
+pub(super) mod progress;
 pub(super) mod queries;
 pub(super) mod watch;

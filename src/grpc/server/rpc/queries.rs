@@ -299,15 +299,15 @@ fn required<'a>(field: &str, value: &'a str) -> Result<&'a str, ServiceError> {
 }
 
 /// One page of a list: where it starts and how long it is at most.
-struct Page<C> {
-    cursor: Option<C>,
-    limit: i64,
+pub(super) struct Page<C> {
+    pub(super) cursor: Option<C>,
+    pub(super) limit: i64,
 }
 
 impl<C> Page<C> {
     /// `token` is empty for the first page, else one this service issued
     /// (`parse` reads it back); a size of 0 is 20, and at most 100.
-    fn new(
+    pub(super) fn new(
         token: &str,
         size: u32,
         parse: impl Fn(&str) -> Option<C>,
@@ -326,7 +326,11 @@ impl<C> Page<C> {
 
     /// The page of `rows` (fetched with one more than the limit) and the
     /// token of the next page, empty on the last.
-    fn cut<T>(&self, mut rows: Vec<T>, token: impl Fn(&T) -> String) -> (Vec<T>, String) {
+    pub(super) fn cut<T>(
+        &self,
+        mut rows: Vec<T>,
+        token: impl Fn(&T) -> String,
+    ) -> (Vec<T>, String) {
         let more = rows.len() as i64 > self.limit;
         rows.truncate(self.limit as usize);
         let next = match rows.last() {
