@@ -31,12 +31,23 @@ pub fn counted(s: &SessionRecord) -> bool {
     }
 }
 
+/// Whether a walking calibration left `joint`'s heading UNDETERMINED at
+/// the session's end: its angles are not to be trusted.
+pub fn undetermined(s: &SessionRecord, joint: Joint) -> bool {
+    s.state
+        .heading
+        .as_ref()
+        .is_some_and(|h| h[joint.index()].state == HeadingState::Undetermined)
+}
+
 /// A session's figures, by name (`left_knee.flexion_range_of_motion`,
 /// `range_of_motion.right.peak_flexion`, `cadence_steps_per_min`, …),
-/// each only where the session has it.
+/// each only where the session has it and can trust it: an
+/// [`undetermined`] joint's figures are left out (and so out of the
+/// trends), not averaged in.
 pub fn figures(s: &SessionRecord) -> Vec<(String, f64)> {
     let mut out = Vec::new();
-    for j in Joint::ALL {
+    for j in Joint::ALL.into_iter().filter(|&j| !undetermined(s, j)) {
         if let Some(a) = s.state.stats.get(j.index(), AngleKind::Flexion.index()) {
             out.push((
                 format!("{}.flexion_range_of_motion", j.name()),
@@ -64,9 +75,12 @@ pub fn figures(s: &SessionRecord) -> Vec<(String, f64)> {
         Some(SessionFigures::Repetitions { count, .. }) => {
             out.push(("repetitions".into(), *count as f64));
         }
-        Some(SessionFigures::RangeOfMotion { sides, .. }) => {
+        Some(SessionFigures::RangeOfMotion { kind, sides }) => {
             let mut count = 0;
             for side in sides.iter().flatten() {
+                if undetermined(s, Joint::new(side.side, *kind)) {
+                    continue;
+                }
                 let name = if side.side == crate::kinematics::Side::Left {
                     "left"
                 } else {
@@ -291,6 +305,32 @@ mod tests {
             adherence(&s, &tokyo, first, last, 2)[0].days_with_session,
             3
         );
+    }
+
+    /// A knee whose heading a walking calibration left undetermined has
+    /// no figures for the trends; the other joints keep theirs.
+    #[test]
+    fn an_undetermined_joint_is_left_out_of_the_figures() {
+        use crate::kinematics::heading::JointHeading;
+        let mut s = session("u", 0, SessionStatus::Completed, 300.0);
+        for j in Joint::ALL {
+            // Two frames: flexion 10° and 30°.
+            let parts = (2, [10.0, 0.0, 0.0], [30.0, 0.0, 0.0], [40.0, 0.0, 0.0]);
+            s.state.stats.set_joint_parts(j.index(), parts);
+        }
+        let mut heading = [JointHeading::default(); 6];
+        heading[3].state = HeadingState::Undetermined;
+        s.state.heading = Some(heading);
+        let names: Vec<String> = figures(&s).into_iter().map(|(n, _)| n).collect();
+        assert!(
+            names.contains(&"left_knee.peak_flexion".to_owned()),
+            "{names:?}"
+        );
+        assert!(
+            !names.iter().any(|n| n.starts_with("right_knee")),
+            "{names:?}"
+        );
+        assert_eq!(undetermined_joints(&s), 1);
     }
 
     #[test]

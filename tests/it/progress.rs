@@ -61,8 +61,13 @@ fn exercise(day: i64) -> SimOptions {
     }
 }
 
-/// The app on a clock the test sets, and a patient with 60 sessions.
-async fn patient_with_sessions(b: Backend, patient: &str) -> Option<(TestApp, Clock)> {
+/// The app on a clock the test sets, and a patient with the first
+/// `sessions` sessions of the schedule (and one interrupted too soon).
+async fn patient_with_sessions(
+    b: Backend,
+    patient: &str,
+    sessions: usize,
+) -> Option<(TestApp, Clock)> {
     let clock = Clock::manual(start_of(0));
     let config = ServerConfig {
         clock: clock.clone(),
@@ -70,7 +75,7 @@ async fn patient_with_sessions(b: Backend, patient: &str) -> Option<(TestApp, Cl
     };
     let app = spawn_app_with(b, config).await?;
     calibrate_on(&app, patient, &simulate(&exercise(0)).recording).await;
-    for day in session_days() {
+    for day in session_days().into_iter().take(sessions) {
         clock.set(start_of(day));
         let rec = simulate(&exercise(day)).recording;
         let mut start = requests::session_start(patient, "knee ROM", None);
@@ -124,7 +129,7 @@ async fn progress(
 }
 
 async fn twelve_weeks_give_the_gain_per_week_and_the_adherence(b: Backend) {
-    let Some((app, _clock)) = patient_with_sessions(b, "p-progress").await else {
+    let Some((app, _clock)) = patient_with_sessions(b, "p-progress", 60).await else {
         return;
     };
     // Every page, 25 rows at a time.
@@ -411,10 +416,11 @@ fn statements() -> Arc<Statements> {
 /// whatever the page and however many sessions.
 async fn a_page_costs_two_selects(b: Backend) {
     let counter = statements();
-    let Some((app, _clock)) = patient_with_sessions(b, "p-queries").await else {
+    let Some((app, _clock)) = patient_with_sessions(b, "p-queries", 25).await else {
         return;
     };
     let mut token = String::new();
+    // 26 sessions, 10 a page.
     for page in 0..3 {
         let _one_at_a_time = CALLS.lock().await;
         let (s0, o0) = (
@@ -425,7 +431,7 @@ async fn a_page_costs_two_selects(b: Backend) {
             .client
             .clone()
             .get_patient_progress(pb::GetPatientProgressRequest {
-                page_size: 25,
+                page_size: 10,
                 page_token: token.clone(),
                 ..request("p-queries")
             })

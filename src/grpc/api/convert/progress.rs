@@ -12,10 +12,15 @@ use jiff::tz::TimeZone;
 pub fn progress_row(s: &SessionRecord, q: &CalibrationQuality, tz: &TimeZone) -> pb::ProgressRow {
     let figures = progress::figures(s);
     let figure = |name: &str| figures.iter().find(|(n, _)| n == name).map(|(_, v)| *v);
-    let rom = |side: &str| {
+    let rom = |i: usize| {
+        let Some(SessionFigures::RangeOfMotion { kind, sides }) = &s.state.figures else {
+            return None;
+        };
+        let side = sides[i].as_ref()?;
         Some(pb::RomBest {
-            peak_flexion: figure(&format!("range_of_motion.{side}.peak_flexion"))?,
-            extension: figure(&format!("range_of_motion.{side}.extension"))?,
+            peak_flexion: side.peak()?.best,
+            extension: side.extension()?.best,
+            undetermined: progress::undetermined(s, Joint::new(side.side, *kind)),
         })
     };
     pb::ProgressRow {
@@ -41,11 +46,12 @@ pub fn progress_row(s: &SessionRecord, q: &CalibrationQuality, tz: &TimeZone) ->
                     joint: j.name(),
                     flexion_range_of_motion: a.max - a.min,
                     peak_flexion: a.max,
+                    undetermined: progress::undetermined(s, j),
                 })
             })
             .collect(),
-        range_of_motion_left: rom("left"),
-        range_of_motion_right: rom("right"),
+        range_of_motion_left: rom(0),
+        range_of_motion_right: rom(1),
         cadence_steps_per_min: figure("cadence_steps_per_min"),
         stride_time_s: figure("stride_time_s"),
         repetitions: figure("repetitions").map(|v| v as u32),
