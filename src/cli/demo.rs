@@ -75,6 +75,7 @@ pub fn demo(a: DemoArgs) -> Result<()> {
             calibration_frames: Some(window),
             calibration: Default::default(),
             max_retries: 3,
+            exercise: None,
         };
         let outcome = run_replay(&opt, &rec, progress_bar(rec.len())).await?;
         let summary = outcome

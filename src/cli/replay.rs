@@ -33,6 +33,10 @@ pub struct ReplayArgs {
     /// Reconnect attempts after transient failures.
     #[arg(long, default_value_t = 8)]
     pub max_retries: u32,
+    /// What the patient does: gait, sit_to_stand, step_up, knee_flexion_rom or
+    /// hip_flexion_rom (default: the server detects the movement).
+    #[arg(long)]
+    pub exercise: Option<gaitq::kinematics::gait::Exercise>,
     #[command(flatten)]
     pub calibration: CalibrationArgs,
     #[command(flatten)]
@@ -98,6 +102,7 @@ pub fn replay(a: ReplayArgs) -> Result<()> {
         calibration_frames: (!a.use_stored_calibration).then_some(window),
         calibration: a.calibration.request()?,
         max_retries: a.max_retries,
+        exercise: a.exercise,
     };
     let outcome = gaitq::sys::runtime()
         .context("starting the async runtime")?

@@ -66,6 +66,7 @@ pub fn gateway(server: String, patient: &str, rec: &Recording) -> ReplayOptions 
         calibration_frames: Some(rec.window(0.0, 2.0)),
         calibration: Default::default(),
         max_retries: 10,
+        exercise: None,
     }
 }
 

@@ -183,3 +183,74 @@ async fn a_walk_started_as_a_knee_exercise_is_warned_about() {
     assert!(summary.gait.is_some() && summary.range_of_motion.is_none());
     app.finish().await;
 }
+
+/// The reference gateway says the exercise: `gaitq simulate --motion
+/// knee-rom`, then `gaitq replay --exercise knee_flexion_rom`, and the
+/// stored summary has each side's repetitions.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn gaitq_replay_starts_a_knee_exercise() {
+    let Some(app) = spawn_app(Backend::Sqlite).await else {
+        return;
+    };
+    let (rec, truth) = (
+        crate::process::tmp("knee-rom.csv"),
+        crate::process::tmp("knee-rom-truth.csv"),
+    );
+    let server = format!("http://{}", app.addr);
+    let out = tokio::task::spawn_blocking(move || {
+        let sim = crate::process::gaitq(&[
+            "simulate",
+            "--motion",
+            "knee-rom",
+            "--duration",
+            "35",
+            "-o",
+            rec.to_str().unwrap(),
+            "--truth",
+            truth.to_str().unwrap(),
+        ]);
+        assert!(
+            sim.status.success(),
+            "{}",
+            String::from_utf8_lossy(&sim.stderr)
+        );
+        crate::process::command()
+            .args(["replay", "--server", &server, "--patient", "p-replay-rom"])
+            .args(["--npose-seconds", "2", "--exercise", "knee_flexion_rom"])
+            .arg(&rec)
+            .output()
+            .unwrap()
+    })
+    .await
+    .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let mut client = app.client.clone();
+    let sessions = client
+        .list_sessions(pb::ListSessionsRequest {
+            patient_id: "p-replay-rom".into(),
+            ..Default::default()
+        })
+        .await
+        .unwrap()
+        .into_inner()
+        .sessions;
+    let s = &sessions[0];
+    assert_eq!(s.exercise, Some(pb::Exercise::KneeFlexionRom as i32));
+    let check = |side: &Option<pb::RomSide>, k: usize| {
+        let reps = &side.as_ref().unwrap().repetitions;
+        assert_eq!(reps.len(), 4);
+        let draw = RomDraw::default();
+        for (i, r) in reps.iter().enumerate() {
+            let (peak, ext) = draw.repetition(k, i as i64);
+            assert!((r.peak_flexion - peak).abs() < 1.0 && (r.extension - ext).abs() < 1.0);
+        }
+    };
+    let rom = s.range_of_motion.as_ref().unwrap();
+    check(&rom.left, 0);
+    check(&rom.right, 1);
+    app.finish().await;
+}

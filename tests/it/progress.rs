@@ -326,6 +326,20 @@ async fn bad_ranges_zones_and_patients_are_refused_with_their_field(b: Backend) 
         (empty.sessions, empty.rows.len(), empty.adherence.len()),
         (0, 0, 0)
     );
+    // Every call is in the audit log, refusals with their code.
+    let rows = app
+        .store
+        .list_audit(&Default::default(), 100, None)
+        .await
+        .unwrap();
+    let calls: Vec<(i32, &str)> = rows
+        .iter()
+        .filter(|r| r.rpc == "GetPatientProgress")
+        .map(|r| (r.outcome, r.patient_id.as_str()))
+        .collect();
+    assert_eq!(calls.len(), 6, "{calls:?}");
+    assert_eq!(calls[0], (Code::Ok as i32, "p-bad"), "newest first");
+    assert_eq!(calls[1], (Code::NotFound as i32, "p-nobody"));
     app.finish().await;
 }
 

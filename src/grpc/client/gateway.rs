@@ -31,6 +31,8 @@ pub struct ReplayOptions {
     /// How to calibrate on them.
     pub calibration: CalibrationRequest,
     pub max_retries: u32,
+    /// What the patient does (`None`: the server detects the movement).
+    pub exercise: Option<crate::kinematics::gait::Exercise>,
 }
 
 /// What a replay produced.
@@ -166,13 +168,11 @@ async fn stream_once(
     progress: &mut (impl FnMut(u64) + Send),
 ) -> Result<pb::SessionSummary, StreamFailure> {
     let (tx, rx) = mpsc::channel(8);
-    let _ = tx
-        .send(requests::session_start(
-            &opt.patient_id,
-            &opt.label,
-            session.clone(),
-        ))
-        .await;
+    let mut start = requests::session_start(&opt.patient_id, &opt.label, session.clone());
+    if let Some(pb::joint_angles_request::Msg::Start(s)) = &mut start.msg {
+        s.exercise = opt.exercise.map(|e| pb::Exercise::from(e) as i32);
+    }
+    let _ = tx.send(start).await;
     let mut responses = match client.compute_joint_angles(ReceiverStream::new(rx)).await {
         Ok(r) => r.into_inner(),
         Err(e) => return Err((e.into(), from, session)),
