@@ -87,11 +87,11 @@ fn table(r: &ProgressReport) -> String {
             row.repetitions.map_or("-".into(), |n| n.to_string()),
         );
     }
-    out += "\ntrend                                   sessions  per week     first      last\n";
+    out += "\ntrend of                                                     sessions  per week     first      last\n";
     for t in &r.trends {
         out += &format!(
-            "{:<40} {:>7}  {:>8}  {:>8.2}  {:>8.2}\n",
-            t.figure,
+            "{:<60} {:>7}  {:>8}  {:>8.2}  {:>8.2}\n",
+            format!("{} {}", t.kind, t.figure),
             t.sessions,
             opt(t.slope_per_week, 2),
             t.first,
@@ -132,7 +132,7 @@ fn as_json(r: &ProgressReport) -> serde_json::Value {
             "undetermined_joints": row.undetermined_joints, "exercise_mismatch": row.exercise_mismatch,
         })).collect::<Vec<_>>(),
         "trends": r.trends.iter().map(|t| json!({
-            "figure": t.figure, "sessions": t.sessions, "slope_per_week": t.slope_per_week,
+            "kind": t.kind, "figure": t.figure, "sessions": t.sessions, "slope_per_week": t.slope_per_week,
             "first": t.first, "last": t.last,
         })).collect::<Vec<_>>(),
         "adherence": r.adherence.iter().map(|p| json!({

@@ -111,6 +111,9 @@ pub fn undetermined_joints(s: &SessionRecord) -> u32 {
 /// One figure over the counted sessions.
 #[derive(Clone, Debug, PartialEq)]
 pub struct Trend {
+    /// The sessions it is over: their exercise, or without one the
+    /// movement detected ([`kind`]).
+    pub kind: String,
     pub figure: String,
     pub sessions: usize,
     /// The least-squares slope against the sessions' start, per week;
@@ -121,25 +124,43 @@ pub struct Trend {
     pub last: f64,
 }
 
-/// Each figure's trend over `sessions` (counted ones only), by figure
-/// name.
+/// What a session is, for its trends: its exercise (`knee_flexion_rom`,
+/// …), or without one the movement its figures show (`gait`,
+/// `repetitions`, `range_of_motion`, or empty). A knee's peak on a walk and
+/// in a range-of-motion exercise are different figures.
+pub fn kind(s: &SessionRecord) -> String {
+    match (s.state.exercise, &s.state.figures) {
+        (Some(e), _) => e.name(),
+        (None, Some(SessionFigures::Gait { .. })) => "gait",
+        (None, Some(SessionFigures::Repetitions { .. })) => "repetitions",
+        (None, Some(SessionFigures::RangeOfMotion { .. })) => "range_of_motion",
+        (None, None) => "",
+    }
+    .to_owned()
+}
+
+/// Each figure's trend over `sessions` (counted ones only) of one kind,
+/// by kind and figure name.
 pub fn trends(sessions: &[SessionRecord]) -> Vec<Trend> {
-    let mut by_figure: std::collections::BTreeMap<String, Vec<(f64, f64)>> = Default::default();
+    type Key = (String, String);
+    let mut by_figure: std::collections::BTreeMap<Key, Vec<(f64, f64)>> = Default::default();
     let mut ordered: Vec<&SessionRecord> = sessions.iter().filter(|s| counted(s)).collect();
     ordered.sort_by_key(|s| (s.started_at_us, s.session_id.clone()));
     for s in ordered {
+        let k = kind(s);
         for (name, v) in figures(s) {
             by_figure
-                .entry(name)
+                .entry((k.clone(), name))
                 .or_default()
                 .push((s.started_at_us as f64 / WEEK_US, v));
         }
     }
     by_figure
         .into_iter()
-        .filter_map(|(figure, points)| {
+        .filter_map(|((kind, figure), points)| {
             let (first, last) = (points.first()?.1, points.last()?.1);
             Some(Trend {
+                kind,
                 figure,
                 sessions: points.len(),
                 slope_per_week: slope(&points),
@@ -345,10 +366,26 @@ mod tests {
                 count: 10 + 2 * i,
             });
         }
+        // A session of another kind (a walk) is a trend of its own.
+        let mut walk = session("w", 2 * week, SessionStatus::Completed, 300.0);
+        walk.state.exercise = Some(crate::kinematics::gait::Exercise::Gait);
+        walk.state.figures = Some(SessionFigures::Repetitions {
+            joint: Joint::ALL[3],
+            count: 99,
+        });
+        s.push(walk);
         let t = trends(&s);
-        let reps = t.iter().find(|t| t.figure == "repetitions").unwrap();
+        let reps = t
+            .iter()
+            .find(|t| t.figure == "repetitions" && t.kind == "repetitions")
+            .unwrap();
         assert_eq!((reps.sessions, reps.first, reps.last), (6, 10.0, 20.0));
         assert!((reps.slope_per_week.unwrap() - 2.0).abs() < 1e-9);
+        let walks: Vec<&Trend> = t.iter().filter(|t| t.kind == "gait").collect();
+        assert_eq!(
+            (walks.len(), walks[0].sessions, walks[0].slope_per_week),
+            (1, 1, None)
+        );
         assert_eq!(slope(&[(1.0, 3.0), (1.0, 5.0)]), None);
     }
 }

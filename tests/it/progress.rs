@@ -179,7 +179,11 @@ async fn twelve_weeks_give_the_gain_per_week_and_the_adherence(b: Backend) {
         "range_of_motion.right.peak_flexion",
         "right_knee.peak_flexion",
     ] {
-        let t = p.trends.iter().find(|t| t.figure == figure).unwrap();
+        let t = p
+            .trends
+            .iter()
+            .find(|t| t.figure == figure && t.kind == "knee_flexion_rom")
+            .unwrap();
         assert_eq!(t.sessions, 60, "{figure}");
         let slope = t.slope_per_week.unwrap();
         assert!(
@@ -263,7 +267,7 @@ async fn twelve_weeks_give_the_gain_per_week_and_the_adherence(b: Backend) {
     );
     let trend = table
         .lines()
-        .find(|l| l.starts_with("range_of_motion.right.peak_flexion"))
+        .find(|l| l.starts_with("knee_flexion_rom range_of_motion.right.peak_flexion"))
         .unwrap_or_else(|| panic!("{table}"));
     assert!(trend.contains(" 1.50 "), "{trend}");
     app.finish().await;

@@ -52,6 +52,7 @@ pub struct ProgressRowInfo {
 
 #[derive(Clone, Debug, PartialEq)]
 pub struct TrendInfo {
+    pub kind: String,
     pub figure: String,
     pub sessions: u32,
     pub slope_per_week: Option<f64>,
@@ -143,6 +144,7 @@ fn row(r: &pb::ProgressRow) -> ProgressRowInfo {
 
 fn trend(t: &pb::FigureTrend) -> TrendInfo {
     TrendInfo {
+        kind: t.kind.clone(),
         figure: t.figure.clone(),
         sessions: t.sessions,
         slope_per_week: t.slope_per_week,

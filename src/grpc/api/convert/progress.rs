@@ -65,6 +65,7 @@ pub fn progress_row(s: &SessionRecord, q: &CalibrationQuality, tz: &TimeZone) ->
 
 pub fn figure_trend(t: &Trend) -> pb::FigureTrend {
     pb::FigureTrend {
+        kind: t.kind.clone(),
         figure: t.figure.clone(),
         sessions: t.sessions as u32,
         slope_per_week: t.slope_per_week,
