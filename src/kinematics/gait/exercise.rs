@@ -102,7 +102,6 @@ impl ExerciseFigures {
                 mismatch: None,
             };
         };
-        let walking = analyze(times, shanks, angles);
         let (figures, mismatch) = match (exercise, exercise.rom_joint()) {
             (_, Some(kind)) => {
                 let name = kind.name();
@@ -126,24 +125,29 @@ impl ExerciseFigures {
                     (Some(SessionFigures::RangeOfMotion { kind, sides }), None)
                 }
             }
-            (Exercise::Gait, None) => match walking {
-                Some(g) => (Some(SessionFigures::gait(&g)), None),
-                None => (
-                    detected(),
-                    Some("fewer than two strides a side: the movement was not walking".to_owned()),
-                ),
-            },
-            (_, None) => match walking {
-                Some(g) => (
-                    Some(SessionFigures::gait(&g)),
-                    Some(format!("the movement looks like walking, not {exercise}")),
-                ),
-                None => (
+            // Walking looked for once; without it, what the detection
+            // falls back to: the repetitions.
+            (_, None) => {
+                let reps = || {
                     repetitions(angles)
-                        .map(|(joint, count)| SessionFigures::Repetitions { joint, count }),
-                    None,
-                ),
-            },
+                        .map(|(joint, count)| SessionFigures::Repetitions { joint, count })
+                };
+                match (exercise, analyze(times, shanks, angles)) {
+                    (Exercise::Gait, Some(g)) => (Some(SessionFigures::gait(&g)), None),
+                    (Exercise::Gait, None) => (
+                        reps(),
+                        Some(
+                            "fewer than two strides a side: the movement was not walking"
+                                .to_owned(),
+                        ),
+                    ),
+                    (_, Some(g)) => (
+                        Some(SessionFigures::gait(&g)),
+                        Some(format!("the movement looks like walking, not {exercise}")),
+                    ),
+                    (_, None) => (reps(), None),
+                }
+            }
         };
         ExerciseFigures { figures, mismatch }
     }
