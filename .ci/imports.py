@@ -28,7 +28,7 @@ LAYERS = [
     ["kinematics", "sys"],
     ["model"],
     ["sim", "analysis"],
-    ["formats", "report"],
+    ["formats", "report", "fhir"],
     ["session"],
     ["storage"],
     ["live"],

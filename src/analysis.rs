@@ -102,6 +102,50 @@ pub fn solve_recording(
 }
 
 /// One angle's agreement between two angle series.
+/// A recording solved as a live session solves its stream: one pass of
+/// the stream solver from the calibration (no refinement), the running
+/// statistics, the exercise's figures from the shanks' orientations, and
+/// every joint's heading correction at the end (walking calibrations).
+pub struct StreamedSession {
+    pub angles: AngleSeries,
+    pub stats: crate::kinematics::stats::AngleStats,
+    pub figures: crate::kinematics::gait::ExerciseFigures,
+    pub heading: Option<[crate::kinematics::heading::JointHeading; 6]>,
+}
+
+pub fn stream_recording(
+    rec: &Recording,
+    calibration: &Calibration,
+    exercise: Option<crate::kinematics::gait::Exercise>,
+) -> StreamedSession {
+    use crate::kinematics::Segment;
+    let mut solver = StreamSolver::new(calibration);
+    let mut stats = crate::kinematics::stats::AngleStats::default();
+    let (mut frames, mut left, mut right) = (Vec::new(), Vec::new(), Vec::new());
+    for (t, f) in rec.times.iter().zip(&rec.frames) {
+        let (segments, angles) = solver.solve(*t, f);
+        stats.push(&angles);
+        frames.push(angles);
+        left.push(segments[Segment::LeftShank.index()]);
+        right.push(segments[Segment::RightShank.index()]);
+    }
+    let figures = crate::kinematics::gait::ExerciseFigures::of(
+        exercise,
+        &rec.times,
+        [&left, &right],
+        &frames,
+    );
+    StreamedSession {
+        angles: AngleSeries {
+            times: rec.times.clone(),
+            frames,
+        },
+        stats,
+        figures,
+        heading: solver.heading(),
+    }
+}
+
 #[derive(Clone, Debug, PartialEq)]
 pub struct AngleComparison {
     pub column: String,

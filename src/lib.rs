@@ -18,6 +18,7 @@
 
 pub mod analysis;
 pub mod devtools;
+pub mod fhir;
 pub mod formats;
 pub mod grpc;
 pub mod kinematics;
