@@ -9,6 +9,7 @@ mod compare;
 mod config;
 mod demo;
 mod dev_credentials;
+mod export;
 mod health;
 mod json_log;
 mod load;
@@ -69,6 +70,9 @@ enum Command {
     Watch(watch::WatchArgs),
     /// A patient's sessions over weeks: figures, trends per week, adherence per 30 days.
     Progress(progress::ProgressArgs),
+    /// Export a session: a FHIR R4 Bundle for a health record, served or offline.
+    #[command(subcommand)]
+    Export(export::ExportCommand),
     /// Ask a server's health service whether it serves (exit 0 only if it does).
     Health(health::HealthArgs),
 }
@@ -105,6 +109,7 @@ pub fn main() -> ExitCode {
         Command::Audit(cmd) => audit::audit(cmd),
         Command::DevCredentials(args) => dev_credentials::dev_credentials(args),
         Command::Health(args) => health::health(args),
+        Command::Export(cmd) => export::export(cmd),
         Command::Watch(args) => watch::watch(args),
         Command::Progress(args) => progress::progress(args),
     };

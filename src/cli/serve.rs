@@ -128,6 +128,10 @@ pub fn serve(args: ServeArgs) -> Result<()> {
         tls,
         grpc_web_origins: args.grpc_web.then(|| args.cors_origins.clone()),
         log_key: sec.log_key.as_deref().map(LogKey::new),
+        fhir: gaitq::grpc::server::FhirConfig {
+            codes: std::sync::Arc::new(super::export::code_map(args.fhir_codes.as_deref())?),
+            patient_system: args.fhir_patient_system.clone(),
+        },
         ..ServerConfig::default()
     };
     let lease = Lease {
@@ -285,6 +289,11 @@ fn resolved(a: &ServeArgs) -> String {
     line(
         "watch_resume_wait_seconds",
         a.watch_resume_wait_seconds.to_string(),
+    );
+    line("fhir_codes", opt(&a.fhir_codes));
+    line(
+        "fhir_patient_system",
+        format!("{:?}", a.fhir_patient_system),
     );
     line(
         "server_id",

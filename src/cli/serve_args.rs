@@ -47,6 +47,12 @@ pub struct ServeArgs {
     /// Seconds a watcher of an interrupted session waits for it to be resumed before it gets the summary.
     #[arg(long, env = "GAITQ_WATCH_RESUME_WAIT_SECONDS", default_value_t = 60.0)]
     pub watch_resume_wait_seconds: f64,
+    /// A JSON file of FHIR codes over the built-in ones (see docs/API.md, "FHIR export").
+    #[arg(long, env = "GAITQ_FHIR_CODES", value_name = "FILE")]
+    pub fhir_codes: Option<PathBuf>,
+    /// The FHIR export's patient identifier system; {tenant} is the clinic.
+    #[arg(long, env = "GAITQ_FHIR_PATIENT_SYSTEM", default_value = gaitq::fhir::DEFAULT_PATIENT_SYSTEM)]
+    pub fhir_patient_system: String,
     /// The address other servers reach this one at, to relay watches of its sessions (default: --listen; in Kubernetes the pod's IP and port).
     #[arg(long, env = "GAITQ_ADVERTISE_ADDR", value_name = "HOST:PORT")]
     pub advertise_addr: Option<String>,

@@ -6,6 +6,7 @@ mod cluster;
 mod errors;
 mod exercises;
 mod faults;
+mod fhir;
 mod formats;
 mod gait;
 mod invariance;

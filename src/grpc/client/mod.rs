@@ -19,7 +19,8 @@ pub use progress::{
     PeriodInfo, ProgressQuery, ProgressReport, ProgressRowInfo, TrendInfo, fetch_progress,
 };
 pub use reads::{
-    fetch_calibration, fetch_session, fetch_session_angles, health, stored_session, watch_session,
+    export_fhir, fetch_calibration, fetch_session, fetch_session_angles, health, stored_session,
+    watch_session,
 };
 pub use requests::CalibrationRequest;
 pub use views::{

@@ -153,3 +153,27 @@ pub async fn health(server: &str, service: &str) -> Result<String, ReplayError> 
         .status();
     Ok(status.as_str_name().to_owned())
 }
+
+/// An ended session as a FHIR R4 Bundle: its JSON.
+pub async fn export_fhir(
+    server: &str,
+    credentials: &Credentials,
+    session_id: &str,
+    kind: crate::fhir::BundleKind,
+    curves: bool,
+) -> Result<Vec<u8>, ReplayError> {
+    let mut client = connect(server, credentials).await?;
+    let bundle_type = match kind {
+        crate::fhir::BundleKind::Transaction => pb::FhirBundleType::Transaction,
+        crate::fhir::BundleKind::Collection => pb::FhirBundleType::Collection,
+    };
+    let b = client
+        .export_session_fhir(pb::ExportSessionFhirRequest {
+            session_id: session_id.to_owned(),
+            bundle_type: bundle_type as i32,
+            curves,
+        })
+        .await?
+        .into_inner();
+    Ok(b.json)
+}

@@ -54,6 +54,25 @@ pub struct ServerConfig {
     /// What sessions are dated by, and what "now" is to the reads; the
     /// system clock but in tests.
     pub clock: Clock,
+    /// The FHIR export's codes and patient identifier system.
+    pub fhir: FhirConfig,
+}
+
+/// How sessions are exported to FHIR.
+#[derive(Clone, Debug)]
+pub struct FhirConfig {
+    pub codes: Arc<crate::fhir::CodeMap>,
+    /// The patient identifier's system; `{tenant}` is the clinic.
+    pub patient_system: String,
+}
+
+impl Default for FhirConfig {
+    fn default() -> Self {
+        FhirConfig {
+            codes: Arc::new(crate::fhir::CodeMap::default()),
+            patient_system: crate::fhir::DEFAULT_PATIENT_SYSTEM.into(),
+        }
+    }
 }
 
 /// The server's certificate and key, and the CA of the client
@@ -94,6 +113,7 @@ impl Default for ServerConfig {
             advertise_addr: None,
             metrics: Arc::new(Metrics::new()),
             clock: Clock::system(),
+            fhir: FhirConfig::default(),
         }
     }
 }

@@ -15,6 +15,7 @@ pub enum Rpc {
     WatchSession,
     ListSessions,
     GetPatientProgress,
+    ExportSessionFhir,
     ListAuditEvents,
 }
 
@@ -33,6 +34,7 @@ impl Rpc {
             Rpc::WatchSession => "WatchSession",
             Rpc::ListSessions => "ListSessions",
             Rpc::GetPatientProgress => "GetPatientProgress",
+            Rpc::ExportSessionFhir => "ExportSessionFhir",
             Rpc::ListAuditEvents => "ListAuditEvents",
         }
     }
@@ -82,6 +84,7 @@ mod tests {
             Rpc::WatchSession,
             Rpc::ListSessions,
             Rpc::GetPatientProgress,
+            Rpc::ExportSessionFhir,
             Rpc::ListAuditEvents,
         ];
         assert_eq!(methods.len(), ours.len(), "{methods:?}");

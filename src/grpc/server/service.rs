@@ -5,7 +5,7 @@
 
 use super::context::Context;
 use super::method::Rpc;
-use super::rpc::{align, calibrate, joint_angles, progress, queries, watch};
+use super::rpc::{align, calibrate, export, joint_angles, progress, queries, watch};
 use super::telemetry;
 use crate::grpc::pb::{self, gait_service_server::GaitService};
 use tonic::{Request, Response, Status, Streaming};
@@ -141,6 +141,18 @@ impl GaitService for GaitServiceImpl {
             Rpc::GetPatientProgress,
             request,
             progress::get_patient_progress
+        )
+    }
+
+    async fn export_session_fhir(
+        &self,
+        request: Request<pb::ExportSessionFhirRequest>,
+    ) -> Result<Response<pb::FhirBundle>, Status> {
+        handle!(
+            self,
+            Rpc::ExportSessionFhir,
+            request,
+            export::export_session_fhir
         )
     }
 

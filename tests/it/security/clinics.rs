@@ -117,6 +117,28 @@ async fn another_clinics_ids_are_not_found_like_missing_ones(b: Backend) {
         (g_foreign.message(), g_foreign.details()),
         (g_missing.message(), g_missing.details())
     );
+    // And its FHIR export.
+    let export = |id: String| pb::ExportSessionFhirRequest {
+        session_id: id,
+        ..Default::default()
+    };
+    let x_foreign = a
+        .export_session_fhir(export(s.session_id.clone()))
+        .await
+        .unwrap_err();
+    assert_eq!(
+        (x_foreign.code(), x_foreign.message(), x_foreign.details()),
+        (missing.code(), missing.message(), missing.details()),
+        "the same answer, byte for byte"
+    );
+    // Its own clinic's token without gaitq.read is refused.
+    let stream_only = pki.token("clinic-b", "gaitq.stream", 300);
+    let denied = client(&app, &pki.credentials(Some(stream_only), None))
+        .await
+        .export_session_fhir(export(s.session_id.clone()))
+        .await
+        .unwrap_err();
+    assert_eq!(denied.code(), Code::PermissionDenied);
     // B still sees its own.
     let own = b_client
         .get_session(pb::GetSessionRequest {

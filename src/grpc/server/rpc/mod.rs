@@ -2,6 +2,7 @@
 
 pub(super) mod align;
 pub(super) mod calibrate;
+pub(super) mod export;
 pub(super) mod joint_angles;
 pub(super) mod progress;
 pub(super) mod queries;

@@ -271,7 +271,7 @@ pub(in crate::grpc::server) async fn list_audit_events(
 
 /// The session named, its ids recorded on the current span and in the
 /// audit row.
-async fn existing_session(
+pub(super) async fn existing_session(
     access: &Access,
     session_id: &str,
     event: &mut AuditEvent,
