@@ -8,6 +8,7 @@ mod decimate;
 mod figures;
 mod lease;
 pub mod open;
+pub mod retention;
 pub mod tap;
 pub mod watch;
 

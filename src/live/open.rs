@@ -64,6 +64,10 @@ pub enum OpenError {
         crate::sys::clock::rfc3339(*until_us)
     )]
     Held { session_id: String, until_us: i64 },
+    #[error(
+        "resume_session_id: session `{session_id}`'s frames were deleted by the retention policy: it cannot be resumed"
+    )]
+    FramesExpired { session_id: String },
     #[error(transparent)]
     Storage(#[from] StorageError),
 }
@@ -99,10 +103,14 @@ pub async fn resolve_calibration(
                 patient_id: patient_id.to_owned(),
                 calibration_id: id.to_owned(),
             }),
-        None => store
-            .latest_calibration(patient_id)
-            .await?
-            .ok_or_else(|| OpenError::NoCalibration(patient_id.to_owned())),
+        None => match store.latest_calibration(patient_id).await? {
+            Some(c) => Ok(c),
+            // Erased since it was found: gone, not uncalibrated.
+            None if !store.patient_exists(patient_id).await? => {
+                Err(OpenError::UnknownPatient(patient_id.to_owned()))
+            }
+            None => Err(OpenError::NoCalibration(patient_id.to_owned())),
+        },
     }
 }
 
@@ -151,14 +159,19 @@ async fn create(
         started_at_us: req.clock.now_us(),
         ended_at_us: None,
         lease_expires_us: now_us() + store.lease().duration.as_micros() as i64,
+        frames_expired_at_us: None,
         state: SessionState {
             exercise: req.exercise,
             ..SessionState::default()
         },
     };
-    store
+    if !store
         .create_session(&record, row_of(audit, &record).as_ref())
-        .await?;
+        .await?
+    {
+        // Its patient is being erased.
+        return Err(OpenError::UnknownPatient(req.patient_id.to_owned()));
+    }
     Ok((record, StreamSolver::new(&cal.calibration)))
 }
 
@@ -196,6 +209,11 @@ async fn resume(
     }
     if record.status != SessionStatus::Interrupted {
         return Err(not_resumable(record.status));
+    }
+    if record.frames_expired_at_us.is_some() {
+        return Err(OpenError::FramesExpired {
+            session_id: session_id.to_owned(),
+        });
     }
     if let Some(asked) = req.exercise
         && Some(asked) != record.state.exercise
@@ -259,6 +277,7 @@ mod tests {
             started_at_us: 0,
             ended_at_us: Some(1),
             lease_expires_us: 0,
+            frames_expired_at_us: None,
             state: SessionState::default(),
         };
         store.create_session(&record, None).await.unwrap();

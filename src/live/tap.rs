@@ -393,6 +393,7 @@ mod tests {
             started_at_us: 1,
             ended_at_us: Some(ended_at_us),
             lease_expires_us: 0,
+            frames_expired_at_us: None,
             state: Default::default(),
         };
         let mut first = Publisher::new(tap.clone());

@@ -262,6 +262,7 @@ mod tests {
             started_at_us,
             ended_at_us: Some(started_at_us),
             lease_expires_us: 0,
+            frames_expired_at_us: None,
             state: SessionState {
                 first_timestamp_us: Some(0),
                 last_timestamp_us: Some((length_s * 1e6) as i64),

@@ -42,5 +42,8 @@ pub struct SessionRecord {
     /// While a server streams it: when its lease expires unless renewed
     /// (µs since the epoch); 0 otherwise.
     pub lease_expires_us: i64,
+    /// When retention let the session's stored frames go (its summary
+    /// stays); `None` while they are kept.
+    pub frames_expired_at_us: Option<i64>,
     pub state: SessionState,
 }

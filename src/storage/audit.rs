@@ -15,6 +15,7 @@ pub enum Action {
     Read,
     Update,
     Execute,
+    Delete,
 }
 
 impl Action {
@@ -24,6 +25,7 @@ impl Action {
             Action::Read => "read",
             Action::Update => "update",
             Action::Execute => "execute",
+            Action::Delete => "delete",
         }
     }
 
@@ -33,6 +35,7 @@ impl Action {
             Action::Read,
             Action::Update,
             Action::Execute,
+            Action::Delete,
         ]
         .into_iter()
         .find(|a| a.as_str() == s)

@@ -10,10 +10,10 @@ use sqlx::any::AnyRow;
 /// `SELECT` of every calibration column, then the rest of the query (the
 /// SQL stays a literal, as sqlx asks).
 macro_rules! select_calibrations {
-    ($rest:literal) => {
+    ($($rest:expr),+) => {
         concat!(
             "SELECT calibration_id, patient_id, version, created_at_us, body FROM calibrations ",
-            $rest
+            $($rest),+
         )
     };
 }
@@ -57,6 +57,7 @@ impl Store {
             .bind(stored.created_at_us)
             .execute(&mut *tx)
             .await?;
+            super::erasure::refuse_erased(&mut tx, &self.tenant, patient_id).await?;
             let inserted = sqlx::query(
                 "INSERT INTO calibrations (tenant_id, calibration_id, patient_id, version, created_at_us, method, body) \
                  SELECT $1, $2, $3, COALESCE(MAX(version), 0) + 1, $4, $5, $6 FROM calibrations \
@@ -94,7 +95,8 @@ impl Store {
 
     pub async fn get_calibration(&self, calibration_id: &str) -> Result<Option<StoredCalibration>> {
         let row = sqlx::query(select_calibrations!(
-            "WHERE tenant_id = $1 AND calibration_id = $2"
+            "WHERE tenant_id = $1 AND calibration_id = $2",
+            kept!("calibrations")
         ))
         .bind(&self.tenant)
         .bind(calibration_id)
@@ -123,7 +125,9 @@ impl Store {
             _ => i64::MAX,
         };
         let rows = sqlx::query(select_calibrations!(
-            "WHERE tenant_id = $1 AND patient_id = $2 AND version < $3 ORDER BY version DESC LIMIT $4"
+            "WHERE tenant_id = $1 AND patient_id = $2 AND version < $3",
+            kept!("calibrations"),
+            " ORDER BY version DESC LIMIT $4"
         ))
         .bind(&self.tenant)
         .bind(patient_id)

@@ -117,6 +117,17 @@ impl StoredFrame {
     }
 }
 
+/// Chunks of frames (each up to a checkpoint's frames) that erasure and
+/// retention delete per transaction: short, so other writers wait little.
+pub(super) const CHUNKS_PER_DELETE: i64 = 64;
+
+/// The frames in the chunks a `DELETE … RETURNING frame_count` deleted.
+pub(super) fn deleted_frames(rows: &[sqlx::any::AnyRow]) -> Result<u64> {
+    rows.iter()
+        .map(|r| Ok(sqlx::Row::try_get::<i64, _>(r, 0)? as u64))
+        .sum()
+}
+
 impl Store {
     /// Every stored frame of a session, in `seq` order.
     pub async fn load_frames(&self, session_id: &str) -> Result<Vec<StoredFrame>> {

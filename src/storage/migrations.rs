@@ -31,6 +31,7 @@ const SQLITE: Files = files!("sqlite":
     "0003_audit_events.sql",
     "0004_session_leases.sql",
     "0005_servers.sql",
+    "0006_erasure_and_retention.sql",
 );
 
 const POSTGRES: Files = files!("postgres":
@@ -39,6 +40,7 @@ const POSTGRES: Files = files!("postgres":
     "0003_audit_events.sql",
     "0004_session_leases.sql",
     "0005_servers.sql",
+    "0006_erasure_and_retention.sql",
 );
 
 /// The migrator of `backend`'s migrations.
@@ -122,5 +124,67 @@ mod tests {
         assert!(migration("init.sql", "").is_err());
         assert!(migration("x_init.sql", "").is_err());
         assert!(migration("0001_init.txt", "").is_err());
+    }
+
+    /// 0006 rebuilds SQLite's audit table to let it take `delete`: the
+    /// rows written before stay, and so do the triggers that make it
+    /// append-only.
+    #[tokio::test]
+    async fn the_audit_log_keeps_its_rows_and_triggers_through_its_rebuild() {
+        sqlx::any::install_default_drivers();
+        let pool = sqlx::any::AnyPoolOptions::new()
+            .max_connections(1)
+            .connect("sqlite::memory:")
+            .await
+            .unwrap();
+        let before = SQLITE
+            .iter()
+            .position(|(n, _)| n.starts_with("0006"))
+            .unwrap();
+        Migrator::new(Embedded(&SQLITE[..before]))
+            .await
+            .unwrap()
+            .run(&pool)
+            .await
+            .unwrap();
+        let row = |id: &str, action: &str| {
+            format!(
+                "INSERT INTO audit_events VALUES ('c', '{id}', 1, 'token', 'u', '', 'GetSession', '{action}', 'p', '', '', 0, '')"
+            )
+        };
+        sqlx::query(sqlx::AssertSqlSafe(row("e1", "read")))
+            .execute(&pool)
+            .await
+            .unwrap();
+        assert!(
+            sqlx::query(sqlx::AssertSqlSafe(row("e0", "delete")))
+                .execute(&pool)
+                .await
+                .is_err(),
+            "no delete action before 0006"
+        );
+        Migrator::new(Embedded(SQLITE))
+            .await
+            .unwrap()
+            .run(&pool)
+            .await
+            .unwrap();
+        sqlx::query(sqlx::AssertSqlSafe(row("e2", "delete")))
+            .execute(&pool)
+            .await
+            .unwrap();
+        let ids: Vec<String> =
+            sqlx::query_scalar("SELECT event_id FROM audit_events ORDER BY event_id")
+                .fetch_all(&pool)
+                .await
+                .unwrap();
+        assert_eq!(ids, ["e1", "e2"]);
+        for sql in [
+            "DELETE FROM audit_events",
+            "UPDATE audit_events SET reason = 'x'",
+        ] {
+            let e = sqlx::query(sql).execute(&pool).await.unwrap_err();
+            assert!(e.to_string().contains("append-only"), "{sql}: {e}");
+        }
     }
 }

@@ -5,14 +5,31 @@
 //! `migrations/sqlite` or `migrations/postgres`. Every row is keyed by a
 //! tenant (clinic) first; a `Store` works inside one tenant.
 
+/// A condition on a row of `$t` (a table or alias with `tenant_id` and
+/// `patient_id`): its patient is not being erased. Every read of patient
+/// data has it, so an erasure's first step makes the patient NOT_FOUND.
+macro_rules! kept {
+    ($t:literal) => {
+        concat!(
+            " AND NOT EXISTS (SELECT 1 FROM patients erasing WHERE erasing.tenant_id = ",
+            $t,
+            ".tenant_id AND erasing.patient_id = ",
+            $t,
+            ".patient_id AND erasing.erasing_since_us IS NOT NULL)"
+        )
+    };
+}
+
 pub mod audit;
 mod calibrations;
 mod checkpoints;
+mod erasure;
 mod frames;
 mod migrations;
 mod patients;
 mod progress;
 mod records;
+mod retention;
 mod servers;
 mod session_body;
 mod sessions;
@@ -20,9 +37,11 @@ mod url;
 
 pub use audit::{Action, AuditEvent, AuditFilter};
 pub use checkpoints::{CheckpointResult, CheckpointWriter, PendingCheckpoint};
+pub use erasure::{Erased, Marked};
 pub use frames::{FRAME_BYTES, StoredFrame};
 pub use progress::CalibrationQuality;
 pub use records::StoredCalibration;
+pub use retention::Expired;
 pub use url::{Backend, DatabaseUrl};
 
 use sqlx::AnyPool;
@@ -55,6 +74,14 @@ pub enum StorageError {
     },
     #[error("session {session_id} is held by another server now")]
     LeaseLost { session_id: String },
+    #[error("patient_id: `{patient_id}` {}: an erased id is not registered again", match erased_at_us {
+        Some(t) => format!("was erased at {}", crate::sys::clock::rfc3339(*t)),
+        None => "is being erased".to_owned(),
+    })]
+    PatientErased {
+        patient_id: String,
+        erased_at_us: Option<i64>,
+    },
 }
 
 impl StorageError {
@@ -169,13 +196,16 @@ impl Store {
                     .max_connections(4)
                     .after_connect(|conn, _| {
                         Box::pin(async move {
+                            // First: a new file's auto_vacuum is set
+                            // only before it turns to WAL.
+                            sqlite_pragmas(conn).await?;
                             sqlx::query("PRAGMA journal_mode = WAL")
                                 .execute(&mut *conn)
                                 .await?;
                             sqlx::query("PRAGMA synchronous = NORMAL")
                                 .execute(&mut *conn)
                                 .await?;
-                            sqlite_pragmas(conn).await
+                            Ok(())
                         })
                     })
                     .connect(&url)
@@ -261,6 +291,13 @@ pub const SQLITE_WORKER_THREAD: &str = "sqlx-sqlite-wor";
 /// thread (with any other) at background priority, so that writes never
 /// hold up the thread that answers streams (see [`crate::sys::priority`]).
 async fn sqlite_pragmas(conn: &mut sqlx::AnyConnection) -> Result<(), sqlx::Error> {
+    // Takes effect in a new database (before its first table and its
+    // switch to WAL): the pages that retention and erasure free can then
+    // be given back to the file system (`PRAGMA incremental_vacuum`,
+    // after each retention run).
+    sqlx::query("PRAGMA auto_vacuum = INCREMENTAL")
+        .execute(&mut *conn)
+        .await?;
     sqlx::query("PRAGMA foreign_keys = ON")
         .execute(&mut *conn)
         .await?;

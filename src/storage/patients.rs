@@ -24,6 +24,7 @@ impl Store {
         .bind(now_us())
         .execute(&mut *tx)
         .await?;
+        super::erasure::refuse_erased(&mut tx, &self.tenant, patient_id).await?;
         let row = sqlx::query(
             "SELECT created_at_us FROM patients WHERE tenant_id = $1 AND patient_id = $2",
         )
@@ -39,12 +40,14 @@ impl Store {
     }
 
     pub async fn patient_exists(&self, patient_id: &str) -> Result<bool> {
-        let row =
-            sqlx::query("SELECT COUNT(*) FROM patients WHERE tenant_id = $1 AND patient_id = $2")
-                .bind(&self.tenant)
-                .bind(patient_id)
-                .fetch_one(&self.pool)
-                .await?;
+        let row = sqlx::query(
+            "SELECT COUNT(*) FROM patients WHERE tenant_id = $1 AND patient_id = $2 \
+                 AND erasing_since_us IS NULL",
+        )
+        .bind(&self.tenant)
+        .bind(patient_id)
+        .fetch_one(&self.pool)
+        .await?;
         Ok(row.try_get::<i64, _>(0)? > 0)
     }
 }

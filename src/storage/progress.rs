@@ -15,7 +15,7 @@ macro_rules! session_columns {
     () => {
         "s.session_id, s.patient_id, s.calibration_id, s.label, s.status, s.started_at_us, \
          s.ended_at_us, s.frames_accepted, s.frames_rejected, s.frames_duplicate, s.state, \
-         s.lease_expires_us"
+         s.lease_expires_us, s.frames_expired_at_us"
     };
 }
 
@@ -57,8 +57,9 @@ impl Store {
              ON c.tenant_id = s.tenant_id AND c.calibration_id = s.calibration_id \
              WHERE s.tenant_id = $1 AND s.patient_id = $2 \
              AND s.started_at_us >= $3 AND s.started_at_us < $4 \
-             AND (s.started_at_us > $5 OR (s.started_at_us = $5 AND s.session_id > $6)) \
-             ORDER BY s.started_at_us, s.session_id LIMIT $7"
+             AND (s.started_at_us > $5 OR (s.started_at_us = $5 AND s.session_id > $6))",
+            kept!("s"),
+            " ORDER BY s.started_at_us, s.session_id LIMIT $7"
         ))
         .bind(&self.tenant)
         .bind(patient_id)
@@ -72,7 +73,7 @@ impl Store {
         rows.iter()
             .map(|r| {
                 let record = session_from_row(r)?;
-                let body: String = r.try_get(12)?;
+                let body: String = r.try_get(13)?;
                 let quality = quality_of(&body).map_err(|reason| StorageError::Corrupt {
                     what: "calibration",
                     id: record.calibration_id.clone(),
@@ -97,7 +98,7 @@ impl Store {
             " FROM patients p LEFT JOIN sessions s \
              ON s.tenant_id = p.tenant_id AND s.patient_id = p.patient_id \
              AND s.started_at_us >= $3 AND s.started_at_us < $4 \
-             WHERE p.tenant_id = $1 AND p.patient_id = $2 \
+             WHERE p.tenant_id = $1 AND p.patient_id = $2 AND p.erasing_since_us IS NULL \
              ORDER BY s.started_at_us, s.session_id"
         ))
         .bind(&self.tenant)

@@ -9,31 +9,41 @@ use sqlx::Row;
 use sqlx::any::AnyRow;
 
 macro_rules! select_sessions {
-    ($rest:literal) => {
+    ($($rest:expr),+) => {
         concat!(
             "SELECT session_id, patient_id, calibration_id, label, status, started_at_us, ended_at_us, \
-             frames_accepted, frames_rejected, frames_duplicate, state, lease_expires_us FROM sessions ",
-            $rest
+             frames_accepted, frames_rejected, frames_duplicate, state, lease_expires_us, \
+             frames_expired_at_us FROM sessions ",
+            $($rest),+
         )
     };
 }
 
 impl Store {
     /// Creates a session row (status open), with its audit row in the same
-    /// transaction.
+    /// transaction; `false` (nothing written) when its patient is being
+    /// erased. The insert holds a share of the patient's row (on SQLite,
+    /// the database's write lock), so an erasure's first step either
+    /// sees this session or is seen by it.
     #[tracing::instrument(skip_all, fields(session_id = %s.session_id))]
     pub async fn create_session(
         &self,
         s: &SessionRecord,
         audit: Option<&AuditEvent>,
-    ) -> Result<()> {
+    ) -> Result<bool> {
         let mut tx = self.pool.begin().await?;
-        sqlx::query(
+        let lock = match self.backend {
+            super::Backend::Postgres => " FOR SHARE",
+            super::Backend::Sqlite => "",
+        };
+        let created = sqlx::query(sqlx::AssertSqlSafe(format!(
             "INSERT INTO sessions (tenant_id, session_id, patient_id, calibration_id, label, status, \
              started_at_us, ended_at_us, frames_accepted, frames_rejected, frames_duplicate, state, \
              owner_id, lease_expires_us) \
-             VALUES ($1, $2, $3, $4, $5, $6, $7, $8, $9, $10, $11, $12, $13, $14)",
-        )
+             SELECT $1, $2, $3, $4, $5, $6, $7, $8, $9, $10, $11, $12, $13, $14 \
+             WHERE EXISTS (SELECT 1 FROM patients WHERE tenant_id = $1 AND patient_id = $3 \
+             AND erasing_since_us IS NULL{lock})"
+        )))
         .bind(&self.tenant)
         .bind(&s.session_id)
         .bind(&s.patient_id)
@@ -50,11 +60,15 @@ impl Store {
         .bind(now_us() + self.lease_us())
         .execute(&mut *tx)
         .await?;
+        if created.rows_affected() == 0 {
+            tx.rollback().await?;
+            return Ok(false);
+        }
         if let Some(e) = audit {
             audit::insert(&mut tx, e).await?;
         }
         tx.commit().await?;
-        Ok(())
+        Ok(true)
     }
 
     /// Saves an ended session's state (its gait figures, computed after
@@ -228,7 +242,8 @@ impl Store {
         let done = sqlx::query(
             "UPDATE sessions SET status = 'open', ended_at_us = NULL, owner_id = $3, \
              lease_expires_us = $4 WHERE tenant_id = $1 AND session_id = $2 \
-             AND (status = 'interrupted' OR (status = 'open' AND lease_expires_us < $5))",
+             AND (status = 'interrupted' OR (status = 'open' AND lease_expires_us < $5)) \
+             AND frames_expired_at_us IS NULL",
         )
         .bind(&self.tenant)
         .bind(session_id)
@@ -248,11 +263,14 @@ impl Store {
     }
 
     pub async fn get_session(&self, session_id: &str) -> Result<Option<SessionRecord>> {
-        let row = sqlx::query(select_sessions!("WHERE tenant_id = $1 AND session_id = $2"))
-            .bind(&self.tenant)
-            .bind(session_id)
-            .fetch_optional(&self.pool)
-            .await?;
+        let row = sqlx::query(select_sessions!(
+            "WHERE tenant_id = $1 AND session_id = $2",
+            kept!("sessions")
+        ))
+        .bind(&self.tenant)
+        .bind(session_id)
+        .fetch_optional(&self.pool)
+        .await?;
         row.map(|r| session_from_row(&r)).transpose()
     }
 
@@ -269,8 +287,9 @@ impl Store {
         };
         let rows = sqlx::query(select_sessions!(
             "WHERE tenant_id = $1 AND patient_id = $2 \
-             AND (started_at_us < $3 OR (started_at_us = $3 AND session_id < $4)) \
-             ORDER BY started_at_us DESC, session_id DESC LIMIT $5"
+             AND (started_at_us < $3 OR (started_at_us = $3 AND session_id < $4))",
+            kept!("sessions"),
+            " ORDER BY started_at_us DESC, session_id DESC LIMIT $5"
         ))
         .bind(&self.tenant)
         .bind(patient_id)
@@ -333,6 +352,7 @@ pub(super) fn session_from_row(r: &AnyRow) -> Result<SessionRecord> {
         } else {
             0
         },
+        frames_expired_at_us: r.try_get(12)?,
         state,
     })
 }

@@ -78,6 +78,13 @@ pub struct Metrics {
     pub watch_queued_frames: Gauge,
     /// Watches of sessions on other servers relayed here (one per session).
     pub relays_open: Gauge,
+    /// Retention: sessions whose frames this server let go, and the frames
+    /// it deleted.
+    pub retention_sessions_expired: Counter,
+    pub retention_frames_deleted: Counter,
+    /// Erasures that this server finished, and the frames they deleted.
+    pub patients_erased: Counter,
+    pub erasure_frames_deleted: Counter,
 }
 
 impl Default for Metrics {
@@ -106,6 +113,10 @@ impl Metrics {
         let watchers_too_slow = Counter::default();
         let watch_queued_frames = Gauge::default();
         let relays_open = Gauge::default();
+        let retention_sessions_expired = Counter::default();
+        let retention_frames_deleted = Counter::default();
+        let patients_erased = Counter::default();
+        let erasure_frames_deleted = Counter::default();
         let build = Family::<Build, Gauge>::default();
         build
             .get_or_create(&Build {
@@ -183,6 +194,26 @@ impl Metrics {
             "Watches of sessions on other servers relayed here, one per session",
             relays_open.clone(),
         );
+        registry.register(
+            "retention_sessions_expired",
+            "Sessions whose stored frames the retention job let go (their summaries stay)",
+            retention_sessions_expired.clone(),
+        );
+        registry.register(
+            "retention_frames_deleted",
+            "Stored frames the retention job deleted",
+            retention_frames_deleted.clone(),
+        );
+        registry.register(
+            "patients_erased",
+            "Patients erased (ErasePatient)",
+            patients_erased.clone(),
+        );
+        registry.register(
+            "erasure_frames_deleted",
+            "Stored frames deleted by erasures",
+            erasure_frames_deleted.clone(),
+        );
         registry.register("build_info", "The build", build);
         // Each guard is dropped before the next `get_or_create`.
         let result = |r: &'static str| frames.get_or_create(&Outcome { result: r }).clone();
@@ -197,6 +228,10 @@ impl Metrics {
             watchers_too_slow,
             watch_queued_frames,
             relays_open,
+            retention_sessions_expired,
+            retention_frames_deleted,
+            patients_erased,
+            erasure_frames_deleted,
             registry,
             handled,
             handling_seconds,

@@ -97,6 +97,7 @@ async fn patient_with_sessions(
         started_at_us: start_of(9),
         ended_at_us: Some(start_of(9) + 30_000_000),
         lease_expires_us: 0,
+        frames_expired_at_us: None,
         state: SessionState {
             first_timestamp_us: Some(0),
             last_timestamp_us: Some(30_000_000),

@@ -29,6 +29,7 @@ async fn open_session(store: &Store, id: &str, calibration_id: &str) -> SessionR
         started_at_us: 1,
         ended_at_us: None,
         lease_expires_us: 0,
+        frames_expired_at_us: None,
         state: Default::default(),
     };
     store.create_session(&record, None).await.unwrap();
