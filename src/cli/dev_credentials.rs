@@ -28,7 +28,7 @@ pub fn dev_credentials(a: DevCredentialsArgs) -> Result<()> {
         .client("spiffe://gaitq.dev/tenant/clinic-a/gateway/gw-1", None)
         .map_err(e)?;
     let key = SigningKey::new("dev-1").map_err(e)?;
-    let scopes: Vec<&str> = Scope::ALL.iter().map(|s| s.as_str()).collect();
+    let scopes: Vec<&str> = Scope::DEV.iter().map(|s| s.as_str()).collect();
     let ttl = a.days * 86_400;
     let token = |clinic: &str| {
         key.sign(&claims(

@@ -13,6 +13,7 @@ mod export;
 mod health;
 mod json_log;
 mod load;
+mod patient;
 mod progress;
 mod replay;
 mod report;
@@ -73,6 +74,9 @@ enum Command {
     /// Export a session: a FHIR R4 Bundle for a health record, served or offline.
     #[command(subcommand)]
     Export(export::ExportCommand),
+    /// Manage a patient: erase it (GDPR Art. 17).
+    #[command(subcommand)]
+    Patient(patient::PatientCommand),
     /// Ask a server's health service whether it serves (exit 0 only if it does).
     Health(health::HealthArgs),
 }
@@ -110,6 +114,7 @@ pub fn main() -> ExitCode {
         Command::DevCredentials(args) => dev_credentials::dev_credentials(args),
         Command::Health(args) => health::health(args),
         Command::Export(cmd) => export::export(cmd),
+        Command::Patient(cmd) => patient::patient(cmd),
         Command::Watch(args) => watch::watch(args),
         Command::Progress(args) => progress::progress(args),
     };

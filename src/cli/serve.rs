@@ -128,6 +128,18 @@ pub fn serve(args: ServeArgs) -> Result<()> {
         tls,
         grpc_web_origins: args.grpc_web.then(|| args.cors_origins.clone()),
         log_key: sec.log_key.as_deref().map(LogKey::new),
+        retention: args
+            .retain_frames_days
+            .map(|days| {
+                Ok::<_, anyhow::Error>(gaitq::live::retention::Retention {
+                    days,
+                    interval: seconds(
+                        args.retention_interval_seconds,
+                        "retention-interval-seconds",
+                    )?,
+                })
+            })
+            .transpose()?,
         fhir: gaitq::grpc::server::FhirConfig {
             codes: std::sync::Arc::new(super::export::code_map(args.fhir_codes.as_deref())?),
             patient_system: args.fhir_patient_system.clone(),
@@ -289,6 +301,15 @@ fn resolved(a: &ServeArgs) -> String {
     line(
         "watch_resume_wait_seconds",
         a.watch_resume_wait_seconds.to_string(),
+    );
+    line(
+        "retain_frames_days",
+        a.retain_frames_days
+            .map_or("# keep for ever".to_owned(), |d| d.to_string()),
+    );
+    line(
+        "retention_interval_seconds",
+        a.retention_interval_seconds.to_string(),
     );
     line("fhir_codes", opt(&a.fhir_codes));
     line(

@@ -47,6 +47,16 @@ pub struct ServeArgs {
     /// Seconds a watcher of an interrupted session waits for it to be resumed before it gets the summary.
     #[arg(long, env = "GAITQ_WATCH_RESUME_WAIT_SECONDS", default_value_t = 60.0)]
     pub watch_resume_wait_seconds: f64,
+    /// Delete the stored frames of sessions that ended more than N days ago (their summaries stay); default: keep them for ever.
+    #[arg(long, env = "GAITQ_RETAIN_FRAMES_DAYS", value_name = "N")]
+    pub retain_frames_days: Option<u32>,
+    /// How often the retention job looks for frames to let go.
+    #[arg(
+        long,
+        env = "GAITQ_RETENTION_INTERVAL_SECONDS",
+        default_value_t = 3600.0
+    )]
+    pub retention_interval_seconds: f64,
     /// A JSON file of FHIR codes over the built-in ones (see docs/API.md, "FHIR export").
     #[arg(long, env = "GAITQ_FHIR_CODES", value_name = "FILE")]
     pub fhir_codes: Option<PathBuf>,

@@ -53,12 +53,17 @@ pub enum Reason {
     /// The session streams on another server that this one cannot reach
     /// now: retry (the `RetryInfo` says when).
     OwnerUnreachable,
+    /// The patient id was erased (or is being erased): it is not registered
+    /// again.
+    PatientErased,
+    /// Retention let the session's stored frames go; its summary stays.
+    FramesExpired,
 }
 
 impl Reason {
     /// Every reason but the authentication refusals, which are
     /// [`Refusal::ALL`].
-    const PLAIN: [Reason; 18] = [
+    const PLAIN: [Reason; 20] = [
         Reason::InvalidField,
         Reason::StreamProtocol,
         Reason::PatientNotFound,
@@ -77,6 +82,8 @@ impl Reason {
         Reason::SeqOutOfRange,
         Reason::WatcherTooSlow,
         Reason::OwnerUnreachable,
+        Reason::PatientErased,
+        Reason::FramesExpired,
     ];
 
     /// The reason a status from a gaitq server carries; `None` for a
@@ -118,6 +125,8 @@ impl Reason {
             Reason::SeqOutOfRange => "SEQ_OUT_OF_RANGE",
             Reason::WatcherTooSlow => "WATCHER_TOO_SLOW",
             Reason::OwnerUnreachable => "OWNER_UNREACHABLE",
+            Reason::PatientErased => "PATIENT_ERASED",
+            Reason::FramesExpired => "FRAMES_EXPIRED",
         }
     }
 }

@@ -9,12 +9,14 @@
 mod decode;
 mod gateway;
 pub mod load;
+mod patients;
 mod progress;
 mod reads;
 pub mod requests;
 mod views;
 
 pub use gateway::{ReplayOptions, ReplayOutcome, replay};
+pub use patients::{ErasedCounts, erase_patient};
 pub use progress::{
     PeriodInfo, ProgressQuery, ProgressReport, ProgressRowInfo, TrendInfo, fetch_progress,
 };

@@ -6,6 +6,7 @@ use super::error::ServiceError;
 use super::lifecycle::Lifecycle;
 use super::method::Rpc;
 use crate::grpc::api::Reason;
+use crate::live::retention::{Retention, RetentionJob};
 use crate::live::{Limits, Sessions};
 use crate::model::ActorKind;
 use crate::storage::{Action, AuditEvent, Store};
@@ -56,6 +57,9 @@ pub struct ServerConfig {
     pub clock: Clock,
     /// The FHIR export's codes and patient identifier system.
     pub fhir: FhirConfig,
+    /// Let go of the stored frames of sessions that ended this long ago;
+    /// `None`: keep them for ever.
+    pub retention: Option<Retention>,
 }
 
 /// How sessions are exported to FHIR.
@@ -114,6 +118,7 @@ impl Default for ServerConfig {
             metrics: Arc::new(Metrics::new()),
             clock: Clock::system(),
             fhir: FhirConfig::default(),
+            retention: None,
         }
     }
 }
@@ -125,6 +130,7 @@ pub struct Context {
     pub sessions: Sessions,
     pub config: ServerConfig,
     pub lifecycle: Lifecycle,
+    _retention: Option<RetentionJob>,
 }
 
 impl Context {
@@ -142,6 +148,14 @@ impl Context {
                 config.advertise_addr.clone(),
                 config.clock.clone(),
             ),
+            _retention: config.retention.map(|policy| {
+                RetentionJob::spawn(
+                    store.clone(),
+                    policy,
+                    config.clock.clone(),
+                    config.metrics.clone(),
+                )
+            }),
             store,
             config,
             lifecycle,

@@ -104,6 +104,17 @@ impl ServiceError {
         Self::refused(Code::OutOfRange, Reason::SeqOutOfRange, field, message)
     }
 
+    /// The session's stored frames were let go by retention.
+    pub fn frames_expired(session_id: &str) -> Self {
+        Self::precondition(
+            Reason::FramesExpired,
+            "session_id",
+            format!(
+                "session `{session_id}`'s frames were deleted by the retention policy; its summary is kept"
+            ),
+        )
+    }
+
     /// A watcher whose stream stopped draining.
     pub fn watcher_too_slow(message: impl Into<String>) -> Self {
         Self::refused(Code::ResourceExhausted, Reason::WatcherTooSlow, "", message)
@@ -166,6 +177,9 @@ impl ServiceError {
             ),
             OpenError::Held { .. } => {
                 Self::precondition(Reason::SessionStillOpen, field("resume_session_id"), text)
+            }
+            OpenError::FramesExpired { .. } => {
+                Self::precondition(Reason::FramesExpired, field("resume_session_id"), text)
             }
             OpenError::Storage(e) => ServiceError::Storage(e),
         }
@@ -239,6 +253,13 @@ impl From<ServiceError> for Status {
                 ServiceError::PermissionDenied(scope).to_string(),
                 info(Reason::MissingScope, ""),
             ),
+            ServiceError::Storage(inner @ StorageError::PatientErased { .. }) => {
+                Status::with_error_details(
+                    Code::AlreadyExists,
+                    inner.to_string(),
+                    info(Reason::PatientErased, "patient_id"),
+                )
+            }
             ServiceError::Storage(inner) => {
                 // The cause chain goes to the log, not to the client.
                 tracing::error!(error = %inner, source = ?std::error::Error::source(&inner), retryable = inner.is_retryable(), "storage failure");

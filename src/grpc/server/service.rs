@@ -5,7 +5,7 @@
 
 use super::context::Context;
 use super::method::Rpc;
-use super::rpc::{align, calibrate, export, joint_angles, progress, queries, watch};
+use super::rpc::{align, calibrate, export, joint_angles, patients, progress, queries, watch};
 use super::telemetry;
 use crate::grpc::pb::{self, gait_service_server::GaitService};
 use tonic::{Request, Response, Status, Streaming};
@@ -142,6 +142,13 @@ impl GaitService for GaitServiceImpl {
             request,
             progress::get_patient_progress
         )
+    }
+
+    async fn erase_patient(
+        &self,
+        request: Request<pb::ErasePatientRequest>,
+    ) -> Result<Response<pb::ErasePatientResponse>, Status> {
+        handle!(self, Rpc::ErasePatient, request, patients::erase_patient)
     }
 
     async fn export_session_fhir(

@@ -56,6 +56,9 @@ pub enum WatchError {
     /// Streaming on another server (a lease that has not expired).
     #[error("session {session_id} streams on server {owner}")]
     Elsewhere { session_id: String, owner: String },
+    /// Retention let its stored frames go.
+    #[error("session {0}'s frames were deleted by the retention policy")]
+    FramesExpired(String),
     #[error(transparent)]
     Storage(#[from] StorageError),
 }

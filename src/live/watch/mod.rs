@@ -71,6 +71,9 @@ impl Watcher {
             .get_session(session_id)
             .await?
             .ok_or(WatchError::NotFound)?;
+        if record.frames_expired_at_us.is_some() {
+            return Err(WatchError::FramesExpired(session_id.to_owned()));
+        }
         let tenant = store.tenant();
         let tap = match (taps.find(tenant, session_id), record.status) {
             (Some(t), _) => Some(t),

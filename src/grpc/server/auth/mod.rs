@@ -31,10 +31,21 @@ pub enum Scope {
     PatientsWrite,
     /// ListAuditEvents.
     AuditRead,
+    /// ErasePatient: never in a token unless asked for.
+    PatientsErase,
 }
 
 impl Scope {
-    pub const ALL: [Scope; 4] = [
+    pub const ALL: [Scope; 5] = [
+        Scope::Stream,
+        Scope::Read,
+        Scope::PatientsWrite,
+        Scope::AuditRead,
+        Scope::PatientsErase,
+    ];
+
+    /// What `gaitq dev-credentials` tokens carry: all but erasure.
+    pub const DEV: [Scope; 4] = [
         Scope::Stream,
         Scope::Read,
         Scope::PatientsWrite,
@@ -47,6 +58,7 @@ impl Scope {
             Scope::Read => "gaitq.read",
             Scope::PatientsWrite => "gaitq.patients.write",
             Scope::AuditRead => "gaitq.audit.read",
+            Scope::PatientsErase => "gaitq.patients.erase",
         }
     }
 

@@ -53,6 +53,9 @@ pub(in crate::grpc::server) async fn export_session_fhir(
                 "the session is still live: only an ended session is exported",
             )
         })?;
+        if r.curves && s.frames_expired_at_us.is_some() {
+            return Err(ServiceError::frames_expired(&s.session_id));
+        }
         let curves = if r.curves {
             let frames = store.load_frames(&s.session_id).await?;
             Some(AngleSeries {

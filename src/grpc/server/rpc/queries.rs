@@ -154,6 +154,9 @@ pub(in crate::grpc::server) async fn get_session_angles(
     let mut event = access.event();
     let result = async {
         let s = existing_session(&access, &r.session_id, &mut event).await?;
+        if s.frames_expired_at_us.is_some() {
+            return Err(ServiceError::frames_expired(&s.session_id));
+        }
         let frames = access.store.load_frames(&s.session_id).await?;
         let batches: Vec<Result<pb::AngleBatch, Status>> = frames
             .chunks(ANGLE_BATCH_FRAMES)

@@ -227,6 +227,7 @@ fn watch_error(e: WatchError) -> ServiceError {
         WatchError::NotFound => ServiceError::session_not_found(),
         e @ WatchError::OutOfRange { .. } => ServiceError::out_of_range("from_seq", e.to_string()),
         e @ WatchError::Elsewhere { .. } => ServiceError::owner_unreachable(e.to_string()),
+        WatchError::FramesExpired(id) => ServiceError::frames_expired(&id),
         WatchError::Storage(e) => ServiceError::Storage(e),
     }
 }
