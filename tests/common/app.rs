@@ -94,6 +94,16 @@ pub async fn spawn_app_at(
         .await
         .expect("connect");
     store.migrate().await.expect("migrate");
+    spawn_app_on(store, postgres, config).await
+}
+
+/// The server on a store of the test's making (a lease owner of its own,
+/// say), migrated.
+pub async fn spawn_app_on(
+    store: Store,
+    postgres: Option<(String, String)>,
+    config: ServerConfig,
+) -> TestApp {
     let listener = tokio::net::TcpListener::bind("127.0.0.1:0").await.unwrap();
     let addr = listener.local_addr().unwrap();
     let (tx, rx) = oneshot::channel::<()>();

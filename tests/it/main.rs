@@ -14,6 +14,7 @@ mod metrics;
 mod phi;
 mod process;
 mod progress;
+mod retention;
 mod security;
 mod service;
 mod storage;

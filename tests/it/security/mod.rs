@@ -3,6 +3,7 @@
 
 mod audit;
 mod clinics;
+mod erasure;
 mod tls;
 mod tokens;
 
