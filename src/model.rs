@@ -45,15 +45,19 @@ pub enum ActorKind {
     /// A server without authentication (loopback only): everyone is the
     /// default tenant's.
     Anonymous,
+    /// Another gaitq server relaying a watch for a caller it authorized
+    /// (the actor id names both).
+    Server,
     /// Not authenticated (a refused call).
     None,
 }
 
 impl ActorKind {
-    pub const ALL: [ActorKind; 4] = [
+    pub const ALL: [ActorKind; 5] = [
         ActorKind::Token,
         ActorKind::Certificate,
         ActorKind::Anonymous,
+        ActorKind::Server,
         ActorKind::None,
     ];
 
@@ -62,6 +66,7 @@ impl ActorKind {
             ActorKind::Token => "token",
             ActorKind::Certificate => "certificate",
             ActorKind::Anonymous => "anonymous",
+            ActorKind::Server => "server",
             ActorKind::None => "none",
         }
     }

@@ -23,7 +23,12 @@ pub fn dev_credentials(a: DevCredentialsArgs) -> Result<()> {
     let e = |e| anyhow!("{e}");
     std::fs::create_dir_all(&a.dir).with_context(|| format!("creating {}", a.dir.display()))?;
     let ca = DevCa::new("gaitq dev CA").map_err(e)?;
-    let server = ca.server(&["localhost", "127.0.0.1"]).map_err(e)?;
+    let server = ca
+        .server(
+            &["localhost", "127.0.0.1"],
+            Some("spiffe://gaitq.dev/server/dev"),
+        )
+        .map_err(e)?;
     let gateway = ca
         .client("spiffe://gaitq.dev/tenant/clinic-a/gateway/gw-1", None)
         .map_err(e)?;

@@ -120,6 +120,7 @@ pub fn serve(args: ServeArgs) -> Result<()> {
         checkpoint_frames: args.checkpoint_frames.max(1),
         max_unsaved_frames: args.max_unsaved_frames,
         advertise_addr: args.advertise_addr.clone(),
+        relay_server_name: args.relay_server_name.clone(),
         watch_resume_wait: seconds(args.watch_resume_wait_seconds, "watch-resume-wait-seconds")?,
         max_connection_age: args
             .max_connection_age
@@ -315,6 +316,12 @@ fn resolved(a: &ServeArgs) -> String {
     line(
         "fhir_patient_system",
         format!("{:?}", a.fhir_patient_system),
+    );
+    line(
+        "relay_server_name",
+        a.relay_server_name
+            .as_ref()
+            .map_or("# the advertised host".to_owned(), |v| format!("{v:?}")),
     );
     line(
         "server_id",

@@ -66,6 +66,9 @@ pub struct ServeArgs {
     /// The address other servers reach this one at, to relay watches of its sessions (default: --listen; in Kubernetes the pod's IP and port).
     #[arg(long, env = "GAITQ_ADVERTISE_ADDR", value_name = "HOST:PORT")]
     pub advertise_addr: Option<String>,
+    /// With TLS: the name every server's certificate carries, which relays check (default: the host of the advertised address; in Kubernetes the Service's DNS name, pod IPs being in no certificate).
+    #[arg(long, env = "GAITQ_RELAY_SERVER_NAME", value_name = "NAME")]
+    pub relay_server_name: Option<String>,
     /// This server's id, which holds its sessions' leases (default: host name and port).
     #[arg(long, env = "GAITQ_SERVER_ID")]
     pub server_id: Option<String>,

@@ -48,11 +48,24 @@ impl DevCa {
     }
 
     /// A server certificate for these DNS names and IP addresses.
-    pub fn server(&self, names: &[&str]) -> Result<CertifiedKey, DevError> {
+    /// A server's certificate for `names`; with `spiffe_id`
+    /// (`spiffe://<td>/server/<id>`) also its identity as a client of the
+    /// other servers, for relayed watches.
+    pub fn server(
+        &self,
+        names: &[&str],
+        spiffe_id: Option<&str>,
+    ) -> Result<CertifiedKey, DevError> {
         let mut params =
             CertificateParams::new(names.iter().map(|n| n.to_string()).collect::<Vec<_>>())?;
         params.distinguished_name.push(DnType::CommonName, "gaitq");
         params.extended_key_usages = vec![ExtendedKeyUsagePurpose::ServerAuth];
+        if let Some(id) = spiffe_id {
+            params.subject_alt_names.push(SanType::URI(id.try_into()?));
+            params
+                .extended_key_usages
+                .push(ExtendedKeyUsagePurpose::ClientAuth);
+        }
         self.sign(params, None)
     }
 

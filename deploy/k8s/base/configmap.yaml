@@ -15,6 +15,11 @@ data:
   GAITQ_TLS_CERT: "/etc/gaitq/tls/tls.crt"
   GAITQ_TLS_KEY: "/etc/gaitq/tls/tls.key"
   GAITQ_CLIENT_CA: "/etc/gaitq/client-ca/ca.crt"
+  # Replicas relay watches to each other over mutual TLS: each checks the
+  # other's gaitq-tls certificate for this name (pod IPs are in no
+  # certificate); the certificate also carries spiffe://<td>/server/<id>
+  # and clientAuth.
+  GAITQ_RELAY_SERVER_NAME: "gaitq.gaitq.svc"
   GAITQ_JWKS_FILE: "/etc/gaitq/jwks/jwks.json"
   GAITQ_JWT_ISSUER: "https://idp.example.invalid"
   GAITQ_JWT_AUDIENCE: "gaitq"

@@ -57,6 +57,10 @@ pub struct ServerConfig {
     pub clock: Clock,
     /// The FHIR export's codes and patient identifier system.
     pub fhir: FhirConfig,
+    /// With TLS: the name the other servers' certificates are checked for
+    /// when this one relays their watches; `None`: the host of the
+    /// address each advertises.
+    pub relay_server_name: Option<String>,
     /// Let go of the stored frames of sessions that ended this long ago;
     /// `None`: keep them for ever.
     pub retention: Option<Retention>,
@@ -119,6 +123,7 @@ impl Default for ServerConfig {
             clock: Clock::system(),
             fhir: FhirConfig::default(),
             retention: None,
+            relay_server_name: None,
         }
     }
 }

@@ -8,9 +8,15 @@
 //! frame after the last it got; to this server's own stream, which then
 //! feeds the same tap; or to its end.
 //!
-//! Plaintext between servers, without credentials: a server with
-//! authentication does not relay (its watchers are told `UNAVAILABLE`).
+//! Between servers without authentication: plaintext, no credentials.
+//! With TLS and client certificates: mutual TLS, each server presenting
+//! its own certificate, whose SPIFFE id (`spiffe://<td>/server/<id>`)
+//! the owner accepts for this call alone, for the clinic and caller this
+//! server authorized (in the call's metadata); the owner audits it as
+//! that caller via this server. A server with authentication but without
+//! both does not relay (its watchers are told `UNAVAILABLE`).
 
+use super::auth::{Principal, RELAY_CALLER, RELAY_TENANT};
 use super::context::Context;
 use super::error::ServiceError;
 use crate::grpc::api::convert;
@@ -48,6 +54,7 @@ pub(super) async fn ensure(
     store: &Store,
     session_id: &str,
     owner: Option<&str>,
+    caller: &Principal,
 ) -> Result<Option<Arc<Tap>>, ServiceError> {
     let taps = ctx.sessions.taps();
     if let Some(t) = taps.find(store.tenant(), session_id) {
@@ -59,20 +66,20 @@ pub(super) async fn ensure(
             return Ok(Some(t));
         }
     }
-    if !ctx.config.auth.is_open() {
+    let Some(how) = Reach::of(ctx, caller) else {
         return match owner {
             None => Ok(None),
             Some(o) => Err(ServiceError::owner_unreachable(format!(
-                "session {session_id} streams on server {o}; a server with authentication does not relay watches yet: watch on that server"
+                "session {session_id} streams on server {o}; this server relays watches only with TLS and --client-ca (mutual TLS between servers): watch on that server"
             ))),
         };
-    }
+    };
     let record = store.get_session(session_id).await?;
     let from = record
         .and_then(|r| r.state.gate.seen().last())
         .map_or(1, |l| l + 1);
     let reached = match owner {
-        Some(o) => Some(reach(store, session_id, o, from).await?),
+        Some(o) => Some(reach(&how, store, session_id, o, from).await?),
         None => None,
     };
     let tap = taps.attach(store.tenant(), session_id, || Phase::Interrupted(None));
@@ -97,6 +104,7 @@ pub(super) async fn ensure(
         last_seq: last,
         resume_wait: ctx.config.watch_resume_wait,
         metrics: ctx.config.metrics.clone(),
+        how,
     };
     info!(session_id, owner, from, "relaying a watch");
     // The relay holds the tap only weakly, and stops when no watcher is
@@ -105,9 +113,72 @@ pub(super) async fn ensure(
     Ok(Some(tap))
 }
 
+/// How this server calls the owner for one relay.
+#[derive(Clone)]
+struct Reach {
+    /// With TLS: the CA of the other servers' certificates (the client
+    /// CA), and this server's certificate and key as its identity.
+    tls: Option<(Vec<u8>, Vec<u8>, Vec<u8>)>,
+    /// The name the owner's certificate is checked for (else the host of
+    /// its address).
+    server_name: Option<String>,
+    /// For the owner to audit: the clinic, and the caller as
+    /// `<kind>:<id>`.
+    tenant: String,
+    caller: String,
+}
+
+impl Reach {
+    /// `None` when this server cannot relay: it has authentication, but
+    /// not TLS with a client CA.
+    fn of(ctx: &Context, caller: &Principal) -> Option<Reach> {
+        let tls = match (&ctx.config.tls, ctx.config.auth.is_open()) {
+            (None, true) => None,
+            (Some(t), _) => {
+                let ca = t.client_ca_pem.clone()?;
+                Some((ca, t.cert_pem.clone(), t.key_pem.clone()))
+            }
+            (None, false) => return None,
+        };
+        Some(Reach {
+            tls,
+            server_name: ctx.config.relay_server_name.clone(),
+            tenant: caller.tenant.clone(),
+            caller: format!("{}:{}", caller.kind.as_str(), caller.actor_id),
+        })
+    }
+
+    async fn channel(&self, address: &str) -> Result<tonic::transport::Channel, String> {
+        use tonic::transport::{Certificate, ClientTlsConfig, Endpoint, Identity};
+        let scheme = if self.tls.is_some() { "https" } else { "http" };
+        let mut endpoint = Endpoint::from_shared(format!("{scheme}://{address}"))
+            .map_err(|e| e.to_string())?
+            .connect_timeout(REACH);
+        if let Some((ca, cert, key)) = &self.tls {
+            // The owner's certificate is checked for the name all servers'
+            // certificates carry, or the host it advertises (a name, or an
+            // IP address SAN).
+            let host = self.server_name.as_deref().unwrap_or_else(|| {
+                address
+                    .rsplit_once(':')
+                    .map_or(address, |(h, _)| h)
+                    .trim_start_matches('[')
+                    .trim_end_matches(']')
+            });
+            let tls = ClientTlsConfig::new()
+                .ca_certificate(Certificate::from_pem(ca))
+                .identity(Identity::from_pem(cert, key))
+                .domain_name(host);
+            endpoint = endpoint.tls_config(tls).map_err(|e| e.to_string())?;
+        }
+        endpoint.connect().await.map_err(|e| e.to_string())
+    }
+}
+
 /// Calls `WatchSession` on `owner` from `from_seq` and waits for its first
 /// update, all within [`REACH`].
 async fn reach(
+    how: &Reach,
     store: &Store,
     session_id: &str,
     owner: &str,
@@ -123,21 +194,21 @@ async fn reach(
         .await?
         .ok_or_else(|| unreachable("it has not said where it is".into()))?;
     let call = async {
-        let channel = tonic::transport::Endpoint::from_shared(format!("http://{address}"))
-            .map_err(|e| e.to_string())?
-            .connect_timeout(REACH)
-            .connect()
-            .await
-            .map_err(|e| e.to_string())?;
+        let channel = how.channel(&address).await?;
         let mut request = tonic::Request::new(pb::WatchSessionRequest {
             session_id: session_id.to_owned(),
             max_rate_hz: Some(1000),
             from_seq: Some(from_seq),
         });
-        request.metadata_mut().insert(
+        let meta = request.metadata_mut();
+        meta.insert(
             RELAY_HEADER,
             tonic::metadata::MetadataValue::from_static("1"),
         );
+        for (key, value) in [(RELAY_TENANT, &how.tenant), (RELAY_CALLER, &how.caller)] {
+            let value = value.parse().map_err(|_| format!("{key} is not ASCII"))?;
+            meta.insert(key, value);
+        }
         let mut stream = GaitServiceClient::new(channel)
             .max_decoding_message_size(crate::grpc::api::MAX_MESSAGE_BYTES)
             .watch_session(request)
@@ -184,6 +255,7 @@ struct Relay {
     last_seq: u64,
     resume_wait: Duration,
     metrics: Arc<Metrics>,
+    how: Reach,
 }
 
 impl Relay {
@@ -262,7 +334,15 @@ impl Relay {
                 // Streaming here now: this server's session feeds the tap.
                 (_, Some(o)) if o == self.store.server_id() => return None,
                 (_, Some(o)) => {
-                    match reach(&self.store, &self.session_id, &o, self.last_seq + 1).await {
+                    match reach(
+                        &self.how,
+                        &self.store,
+                        &self.session_id,
+                        &o,
+                        self.last_seq + 1,
+                    )
+                    .await
+                    {
                         Ok((stream, first)) => {
                             info!(session_id = %self.session_id, owner = %o, from = self.last_seq + 1, "the relay follows the session");
                             if let Some(last) = publish(&tap, &first) {

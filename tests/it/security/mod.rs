@@ -4,6 +4,7 @@
 mod audit;
 mod clinics;
 mod erasure;
+mod relay;
 mod tls;
 mod tokens;
 
@@ -41,7 +42,12 @@ impl Pki {
         let dir = std::env::temp_dir().join(format!("gaitq-pki-{}", uuid::Uuid::new_v4().simple()));
         std::fs::create_dir_all(&dir).unwrap();
         let ca = DevCa::new("test CA").unwrap();
-        let server = ca.server(&["localhost", "127.0.0.1"]).unwrap();
+        let server = ca
+            .server(
+                &["localhost", "127.0.0.1"],
+                Some("spiffe://clinics.test/server/node"),
+            )
+            .unwrap();
         let key = SigningKey::new("k1").unwrap();
         std::fs::write(dir.join("jwks.json"), jwks(&[key.jwk()])).unwrap();
         Pki {

@@ -13,7 +13,12 @@ mod peer;
 
 pub use crate::grpc::api::Refusal;
 pub use jwt::{JwksSource, JwtConfig, JwtVerifier};
-pub use peer::{SpiffeIdentity, spiffe_identity};
+pub use peer::{Role, SpiffeIdentity, spiffe_identity};
+
+/// Metadata of the relay's `WatchSession` from another server: the clinic
+/// its caller belongs to, and who that caller is (`<kind>:<id>`).
+pub const RELAY_TENANT: &str = "x-gaitq-relay-tenant";
+pub const RELAY_CALLER: &str = "x-gaitq-relay-caller";
 
 pub use crate::model::ActorKind;
 use crate::storage::DEFAULT_TENANT;
@@ -33,6 +38,9 @@ pub enum Scope {
     AuditRead,
     /// ErasePatient: never in a token unless asked for.
     PatientsErase,
+    /// The relay's WatchSession from another server (its certificate's
+    /// SPIFFE id): no token carries it.
+    Relay,
 }
 
 impl Scope {
@@ -59,6 +67,7 @@ impl Scope {
             Scope::PatientsWrite => "gaitq.patients.write",
             Scope::AuditRead => "gaitq.audit.read",
             Scope::PatientsErase => "gaitq.patients.erase",
+            Scope::Relay => "gaitq.internal.relay",
         }
     }
 
@@ -92,7 +101,9 @@ impl Principal {
             tenant: DEFAULT_TENANT.to_owned(),
             kind: ActorKind::Anonymous,
             actor_id: String::new(),
-            scopes: Scope::ALL.iter().fold(0, |acc, s| acc | s.bit()),
+            scopes: Scope::ALL
+                .iter()
+                .fold(Scope::Relay.bit(), |acc, s| acc | s.bit()),
         }
     }
 
@@ -183,12 +194,41 @@ impl Authenticator {
         let certificate = if config.client_certificates {
             match req.peer_certs() {
                 Some(certs) => match certs.first().map(|c| spiffe_identity(c.as_ref())) {
-                    Some(Some(id)) => Some(Principal {
-                        tenant: id.clinic,
+                    Some(Some(SpiffeIdentity {
+                        uri,
+                        role: Role::Gateway { clinic, .. },
+                        ..
+                    })) => Some(Principal {
+                        tenant: clinic,
                         kind: ActorKind::Certificate,
-                        actor_id: id.uri,
+                        actor_id: uri,
                         scopes: Scope::Stream.bit(),
                     }),
+                    // Another server relays a watch for a caller it has
+                    // authorized: that caller's clinic, and only the relay.
+                    Some(Some(SpiffeIdentity {
+                        uri,
+                        role: Role::Server { .. },
+                        ..
+                    })) => {
+                        let meta = |k: &str| {
+                            req.metadata()
+                                .get(k)
+                                .and_then(|v| v.to_str().ok())
+                                .filter(|v| !v.is_empty())
+                        };
+                        return match (meta(RELAY_TENANT), meta(RELAY_CALLER)) {
+                            (Some(tenant), Some(caller)) => {
+                                Authentication::Authenticated(Principal {
+                                    tenant: tenant.to_owned(),
+                                    kind: ActorKind::Server,
+                                    actor_id: format!("{caller} via {uri}"),
+                                    scopes: Scope::Relay.bit(),
+                                })
+                            }
+                            _ => Authentication::Refused(Refusal::BadCertificate),
+                        };
+                    }
                     _ => return Authentication::Refused(Refusal::BadCertificate),
                 },
                 None => None,

@@ -44,12 +44,14 @@ pub(in crate::grpc::server) async fn watch_session(
     ctx: &Context,
     request: Request<pb::WatchSessionRequest>,
 ) -> Result<Response<WatchResponses>, Status> {
-    let access = ctx
-        .authorize(&request, Rpc::WatchSession, Action::Read, Scope::Read)
-        .await?;
     // Another server's relay: it must not miss frames its watchers did
-    // not see (a reader that only slows itself down).
+    // not see (a reader that only slows itself down). Only a server's
+    // identity (or anyone on a server without authentication) makes it.
     let relayed = request.metadata().contains_key(relay::RELAY_HEADER);
+    let scope = if relayed { Scope::Relay } else { Scope::Read };
+    let access = ctx
+        .authorize(&request, Rpc::WatchSession, Action::Read, scope)
+        .await?;
     let r = request.into_inner();
     let mut event = access.event();
     event.session_id = r.session_id.clone();
@@ -78,7 +80,9 @@ pub(in crate::grpc::server) async fn watch_session(
         let w = match Watcher::open(store, taps, &r.session_id, options).await {
             // Streaming on another server: relayed from it, then read here.
             Err(WatchError::Elsewhere { owner, .. }) => {
-                let _fed = relay::ensure(ctx, store, &r.session_id, Some(&owner)).await?;
+                let _fed =
+                    relay::ensure(ctx, store, &r.session_id, Some(&owner), &access.principal)
+                        .await?;
                 Watcher::open(store, taps, &r.session_id, options).await
             }
             w => w,
@@ -87,7 +91,7 @@ pub(in crate::grpc::server) async fn watch_session(
         // An interrupted session may be resumed on another server: followed
         // there (one server on SQLite: nothing to follow).
         if w.waits_for_resume() && store.backend() == Backend::Postgres {
-            relay::ensure(ctx, store, &r.session_id, None).await?;
+            relay::ensure(ctx, store, &r.session_id, None, &access.principal).await?;
         }
         event.patient_id = w.record().patient_id.clone();
         event.calibration_id = w.record().calibration_id.clone();
