@@ -291,6 +291,9 @@ pub const SQLITE_WORKER_THREAD: &str = "sqlx-sqlite-wor";
 /// thread (with any other) at background priority, so that writes never
 /// hold up the thread that answers streams (see [`crate::sys::priority`]).
 async fn sqlite_pragmas(conn: &mut sqlx::AnyConnection) -> Result<(), sqlx::Error> {
+    // First, so that a connection's worker is at background priority
+    // before it does any work.
+    crate::sys::priority::lower_threads_named(SQLITE_WORKER_THREAD);
     // Takes effect in a new database (before its first table and its
     // switch to WAL): the pages that retention and erasure free can then
     // be given back to the file system (`PRAGMA incremental_vacuum`,
@@ -301,7 +304,6 @@ async fn sqlite_pragmas(conn: &mut sqlx::AnyConnection) -> Result<(), sqlx::Erro
     sqlx::query("PRAGMA foreign_keys = ON")
         .execute(&mut *conn)
         .await?;
-    crate::sys::priority::lower_threads_named(SQLITE_WORKER_THREAD);
     Ok(())
 }
 

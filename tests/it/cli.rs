@@ -273,12 +273,24 @@ fn serve_keeps_its_data_in_gaitq_db_and_stops_cleanly_on_sigterm() {
     {
         use gaitq::sys::priority::{nice_of, threads_named};
         let pid = child.0.id();
-        let workers: Vec<Option<i32>> = threads_named(pid, gaitq::storage::SQLITE_WORKER_THREAD)
-            .into_iter()
-            .map(|tid| nice_of(pid, tid))
-            .collect();
-        assert!(!workers.is_empty(), "no SQLite worker threads");
-        assert!(workers.iter().all(|&n| n == Some(19)), "{workers:?}");
+        let workers = || -> Vec<Option<i32>> {
+            threads_named(pid, gaitq::storage::SQLITE_WORKER_THREAD)
+                .into_iter()
+                .map(|tid| nice_of(pid, tid))
+                .collect()
+        };
+        // A connection the pool is opening this moment has its worker
+        // before it is lowered (its first step): give it a moment.
+        let mut seen = workers();
+        for _ in 0..50 {
+            if !seen.is_empty() && seen.iter().all(|&n| n == Some(19)) {
+                break;
+            }
+            std::thread::sleep(std::time::Duration::from_millis(100));
+            seen = workers();
+        }
+        assert!(!seen.is_empty(), "no SQLite worker threads");
+        assert!(seen.iter().all(|&n| n == Some(19)), "{seen:?}");
     }
     let killed = Command::new("kill")
         .args(["-TERM", &child.0.id().to_string()])
