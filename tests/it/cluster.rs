@@ -20,10 +20,16 @@ const SESSIONS: usize = 30;
 /// A `gaitq serve` process on `url` (2-s leases, saves every 0.3 s),
 /// once it serves.
 pub(crate) fn start_server(url: &str, port: u16, id: &str) -> Child {
+    start_server_with(url, port, id, &[])
+}
+
+/// The same with `extra` arguments (TLS, say).
+pub(crate) fn start_server_with(url: &str, port: u16, id: &str, extra: &[String]) -> Child {
     let mut child = crate::process::command()
         .args(["serve", "--listen", &format!("127.0.0.1:{port}")])
         .args(["--database", url, "--server-id", id, "--lease-seconds", "2"])
         .args(["--checkpoint-seconds", "0.3"])
+        .args(extra)
         .env("RUST_LOG", "warn,gaitq::grpc::server=info")
         .stdout(Stdio::null())
         .stderr(Stdio::piped())

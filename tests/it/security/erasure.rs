@@ -305,6 +305,53 @@ async fn a_live_session_blocks_an_erasure_and_a_racing_start_is_one_or_the_other
     app.finish().await;
 }
 
+/// `gaitq patient erase`: a `--confirm` that is not the id sends nothing;
+/// the id twice erases.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn the_cli_erases_only_what_was_typed_twice() {
+    let app = spawn_app(Backend::Sqlite).await.unwrap();
+    calibrate_on(&app, "p-cli", &rec()).await;
+    let server = format!("http://{}", app.addr);
+    let run = |confirm: &'static str| {
+        let server = server.clone();
+        tokio::task::spawn_blocking(move || {
+            crate::process::gaitq(&[
+                "patient",
+                "erase",
+                "--server",
+                &server,
+                "--patient",
+                "p-cli",
+                "--confirm",
+                confirm,
+            ])
+        })
+    };
+    let refused = run("p-cl").await.unwrap();
+    assert!(!refused.status.success());
+    let err = String::from_utf8_lossy(&refused.stderr);
+    assert!(err.contains("nothing was sent"), "{err}");
+    assert!(app.store.patient_exists("p-cli").await.unwrap());
+    let calls = app
+        .store
+        .list_audit(&Default::default(), 100, None)
+        .await
+        .unwrap();
+    assert!(calls.iter().all(|r| r.rpc != "ErasePatient"), "{calls:?}");
+    let done = run("p-cli").await.unwrap();
+    assert!(
+        done.status.success(),
+        "{}",
+        String::from_utf8_lossy(&done.stderr)
+    );
+    assert_eq!(
+        String::from_utf8_lossy(&done.stdout).trim(),
+        "erased patient p-cli: 1 calibrations, 0 sessions, 0 frames"
+    );
+    assert!(!app.store.patient_exists("p-cli").await.unwrap());
+    app.finish().await;
+}
+
 both_backends!(
     a_patient_is_erased_everywhere_but_the_audit_log,
     a_live_session_blocks_an_erasure_and_a_racing_start_is_one_or_the_other,

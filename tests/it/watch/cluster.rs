@@ -2,13 +2,16 @@
 //! PostgreSQL; the gateway streams to A, therapists watch on B and C
 //! (relayed from A); A is killed with SIGKILL and the gateway resumes on
 //! C. Every watcher ends with the session's summary, having seen every
-//! seq once but those it was told it skipped.
+//! seq once but those it was told it skipped. Once in plaintext, once
+//! with TLS, tokens and certificates: the gateway's client certificate,
+//! the therapists' tokens, and the servers relaying to each other with
+//! their server identity over mutual TLS.
 
 use super::*;
-use crate::cluster::start_server;
+use crate::cluster::start_server_with;
 use crate::process::free_port;
-use gaitq::grpc::client::{ReplayOptions, replay};
-use gaitq::grpc::pb::gait_service_client::GaitServiceClient;
+use crate::security::{ISSUER, Pki};
+use gaitq::grpc::client::{Credentials, GaitClient, ReplayOptions, connect, replay};
 use std::net::SocketAddr;
 use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
@@ -35,14 +38,67 @@ async fn failover(
     }
 }
 
-async fn client_of(port: u16) -> GaitServiceClient<tonic::transport::Channel> {
-    GaitServiceClient::connect(format!("http://127.0.0.1:{port}"))
-        .await
-        .unwrap()
+/// How the test reaches the servers: plaintext, or TLS with the test's CA.
+struct Reach {
+    pki: Option<Pki>,
+}
+
+impl Reach {
+    fn url(&self, port: u16) -> String {
+        match self.pki {
+            Some(_) => format!("https://localhost:{port}"),
+            None => format!("http://127.0.0.1:{port}"),
+        }
+    }
+
+    /// A therapist's credentials (a clinic-a token with gaitq.read).
+    fn therapist(&self) -> Credentials {
+        self.pki.as_ref().map_or_else(Credentials::default, |p| {
+            p.credentials(Some(p.token("clinic-a", "gaitq.read", 600)), None)
+        })
+    }
+
+    /// The gateway's: its client certificate.
+    fn gateway(&self) -> Credentials {
+        self.pki.as_ref().map_or_else(Credentials::default, |p| {
+            let cert =
+                p.ca.client("spiffe://clinics.test/tenant/clinic-a/gateway/gw-1", None)
+                    .unwrap();
+            p.credentials(None, Some(&cert))
+        })
+    }
+
+    /// `serve`'s TLS and authentication arguments.
+    fn serve_args(&self) -> Vec<String> {
+        let Some(p) = &self.pki else {
+            return Vec::new();
+        };
+        let file = |name: &str, text: &str| {
+            let path = p.dir.join(name);
+            std::fs::write(&path, text).unwrap();
+            path.display().to_string()
+        };
+        vec![
+            "--tls-cert".into(),
+            file("server.pem", &p.server.cert_pem),
+            "--tls-key".into(),
+            file("server-key.pem", &p.server.key_pem),
+            "--client-ca".into(),
+            file("ca.pem", &p.ca.cert_pem),
+            "--jwks-file".into(),
+            p.dir.join("jwks.json").display().to_string(),
+            "--jwt-issuer".into(),
+            ISSUER.into(),
+        ]
+    }
+
+    async fn client(&self, port: u16) -> GaitClient {
+        connect(&self.url(port), &self.therapist()).await.unwrap()
+    }
 }
 
 /// The session of `patient`, once the gateway has opened it (asked of B).
-async fn session_of(c: &mut GaitServiceClient<tonic::transport::Channel>, patient: &str) -> String {
+async fn session_of(c: &mut GaitClient, patient: &str) -> String {
     for _ in 0..200 {
         if let Ok(r) = c
             .list_sessions(pb::ListSessionsRequest {
@@ -61,13 +117,26 @@ async fn session_of(c: &mut GaitServiceClient<tonic::transport::Channel>, patien
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn watchers_on_other_servers_follow_a_session_whose_server_dies() {
+    follow_a_session_whose_server_dies(Reach { pki: None }).await
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn over_tls_watchers_on_other_servers_follow_a_session_whose_server_dies() {
+    follow_a_session_whose_server_dies(Reach {
+        pki: Some(Pki::new()),
+    })
+    .await
+}
+
+async fn follow_a_session_whose_server_dies(reach: Reach) {
     let Some((url, pg)) = fresh_database(Backend::Postgres, "").await else {
         return;
     };
     let ports: Vec<u16> = (0..3).map(|_| free_port()).collect();
-    let mut a = Some(start_server(&url, ports[0], "node-a"));
-    let b = start_server(&url, ports[1], "node-b");
-    let c = start_server(&url, ports[2], "node-c");
+    let args = reach.serve_args();
+    let mut a = Some(start_server_with(&url, ports[0], "node-a", &args));
+    let b = start_server_with(&url, ports[1], "node-b", &args);
+    let c = start_server_with(&url, ports[2], "node-c", &args);
     let listener = tokio::net::TcpListener::bind("127.0.0.1:0").await.unwrap();
     let gateway_addr = listener.local_addr().unwrap();
     let a_up = Arc::new(AtomicBool::new(true));
@@ -83,18 +152,19 @@ async fn watchers_on_other_servers_follow_a_session_whose_server_dies() {
         label: "watched".into(),
         speed: 1.0,
         max_retries: 40,
-        ..common::wire::gateway(format!("http://{gateway_addr}"), "p-watched", &rec)
+        credentials: reach.gateway(),
+        ..common::wire::gateway(reach.url(gateway_addr.port()), "p-watched", &rec)
     };
     let gateway = tokio::spawn({
         let rec = rec.clone();
         async move { replay(&opt, &rec, |_| {}).await }
     });
-    let mut on_b = client_of(ports[1]).await;
+    let mut on_b = reach.client(ports[1]).await;
     let id = session_of(&mut on_b, "p-watched").await;
     // Two watchers on B (one relay between them), one on C.
     let mut watchers = Vec::new();
     for port in [ports[1], ports[1], ports[2]] {
-        let mut c = client_of(port).await;
+        let mut c = reach.client(port).await;
         let id = id.clone();
         watchers.push(tokio::spawn(async move {
             let mut w = c
