@@ -141,7 +141,7 @@ pub fn serve(args: ServeArgs) -> Result<()> {
                 })
             })
             .transpose()?,
-        fhir: gaitq::grpc::server::FhirConfig {
+        fhir: gaitq::fhir::ExportConfig {
             codes: std::sync::Arc::new(super::export::code_map(args.fhir_codes.as_deref())?),
             patient_system: args.fhir_patient_system.clone(),
         },

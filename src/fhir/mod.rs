@@ -77,6 +77,23 @@ pub struct Options<'a> {
 /// The default patient identifier system, per clinic.
 pub const DEFAULT_PATIENT_SYSTEM: &str = "urn:gaitq:{tenant}:patient";
 
+/// How a server exports: its codes, and the patient identifier system.
+#[derive(Clone, Debug)]
+pub struct ExportConfig {
+    pub codes: std::sync::Arc<CodeMap>,
+    /// `{tenant}` is the clinic.
+    pub patient_system: String,
+}
+
+impl Default for ExportConfig {
+    fn default() -> Self {
+        ExportConfig {
+            codes: std::sync::Arc::new(CodeMap::default()),
+            patient_system: DEFAULT_PATIENT_SYSTEM.into(),
+        }
+    }
+}
+
 /// The version-5 UUID of an identifier in gaitq's system.
 pub fn uuid_of(value: &str) -> Uuid {
     let namespace = Uuid::new_v5(&Uuid::NAMESPACE_URL, IDENTIFIER_SYSTEM.as_bytes());

@@ -56,7 +56,7 @@ pub struct ServerConfig {
     /// system clock but in tests.
     pub clock: Clock,
     /// The FHIR export's codes and patient identifier system.
-    pub fhir: FhirConfig,
+    pub fhir: crate::fhir::ExportConfig,
     /// With TLS: the name the other servers' certificates are checked for
     /// when this one relays their watches; `None`: the host of the
     /// address each advertises.
@@ -64,23 +64,6 @@ pub struct ServerConfig {
     /// Let go of the stored frames of sessions that ended this long ago;
     /// `None`: keep them for ever.
     pub retention: Option<Retention>,
-}
-
-/// How sessions are exported to FHIR.
-#[derive(Clone, Debug)]
-pub struct FhirConfig {
-    pub codes: Arc<crate::fhir::CodeMap>,
-    /// The patient identifier's system; `{tenant}` is the clinic.
-    pub patient_system: String,
-}
-
-impl Default for FhirConfig {
-    fn default() -> Self {
-        FhirConfig {
-            codes: Arc::new(crate::fhir::CodeMap::default()),
-            patient_system: crate::fhir::DEFAULT_PATIENT_SYSTEM.into(),
-        }
-    }
 }
 
 /// The server's certificate and key, and the CA of the client
@@ -121,7 +104,7 @@ impl Default for ServerConfig {
             advertise_addr: None,
             metrics: Arc::new(Metrics::new()),
             clock: Clock::system(),
-            fhir: FhirConfig::default(),
+            fhir: Default::default(),
             retention: None,
             relay_server_name: None,
         }

@@ -28,7 +28,7 @@ mod service;
 mod telemetry;
 mod web;
 
-pub use context::{FhirConfig, LogKey, ServerConfig, TlsConfig};
+pub use context::{LogKey, ServerConfig, TlsConfig};
 pub use error::ServiceError;
 pub use method::Rpc;
 
