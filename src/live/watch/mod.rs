@@ -23,9 +23,12 @@ use tokio::time::Instant;
 pub const UPDATE_SPAN_US: i64 = 100_000;
 
 /// A watcher that keeps up sends at most one update this often (frames
-/// wait for the next), which bounds its messages to 20 a second however
+/// wait for the next), which bounds its messages to 10 a second however
 /// the gateway batches; one that is behind sends full updates at once.
-pub const PACE: Duration = Duration::from_millis(50);
+/// Each message costs the transport about as much as a gateway's frame
+/// (callgrind: `benches/watch-instructions.sh`), so this is what a
+/// watcher costs the server: 50 ms made one per stream +18 %.
+pub const PACE: Duration = Duration::from_millis(100);
 
 /// How often a watcher waiting for frames to be stored looks again (it is
 /// also woken by each batch).
