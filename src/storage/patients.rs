@@ -39,6 +39,23 @@ impl Store {
         Ok(row.try_get(0)?)
     }
 
+    /// The tenant's patients after `after` in id order, `limit` at most,
+    /// with their creation times; a patient being erased is left out.
+    pub async fn list_patients(&self, after: &str, limit: i64) -> Result<Vec<(String, i64)>> {
+        let rows = sqlx::query(
+            "SELECT patient_id, created_at_us FROM patients WHERE tenant_id = $1 \
+             AND patient_id > $2 AND erasing_since_us IS NULL ORDER BY patient_id LIMIT $3",
+        )
+        .bind(&self.tenant)
+        .bind(after)
+        .bind(limit)
+        .fetch_all(&self.pool)
+        .await?;
+        rows.iter()
+            .map(|r| Ok((r.try_get(0)?, r.try_get(1)?)))
+            .collect()
+    }
+
     pub async fn patient_exists(&self, patient_id: &str) -> Result<bool> {
         let row = sqlx::query(
             "SELECT COUNT(*) FROM patients WHERE tenant_id = $1 AND patient_id = $2 \

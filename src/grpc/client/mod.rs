@@ -16,7 +16,7 @@ pub mod requests;
 mod views;
 
 pub use gateway::{ReplayOptions, ReplayOutcome, replay};
-pub use patients::{ErasedCounts, erase_patient};
+pub use patients::{ErasedCounts, erase_patient, list_patients};
 pub use progress::{
     PeriodInfo, ProgressQuery, ProgressReport, ProgressRowInfo, TrendInfo, fetch_progress,
 };

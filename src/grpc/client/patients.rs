@@ -30,3 +30,26 @@ pub async fn erase_patient(
         frames: r.frames,
     })
 }
+
+/// Every patient of the caller's clinic, in id order: `(id, created at)`.
+pub async fn list_patients(
+    server: &str,
+    credentials: &Credentials,
+) -> Result<Vec<(String, String)>, ReplayError> {
+    let mut client = connect(server, credentials).await?;
+    let (mut out, mut page_token) = (Vec::new(), String::new());
+    loop {
+        let r = client
+            .list_patients(pb::ListPatientsRequest {
+                page_size: 100,
+                page_token,
+            })
+            .await?
+            .into_inner();
+        out.extend(r.patients.into_iter().map(|p| (p.patient_id, p.created_at)));
+        if r.next_page_token.is_empty() {
+            return Ok(out);
+        }
+        page_token = r.next_page_token;
+    }
+}

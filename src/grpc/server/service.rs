@@ -144,6 +144,13 @@ impl GaitService for GaitServiceImpl {
         )
     }
 
+    async fn list_patients(
+        &self,
+        request: Request<pb::ListPatientsRequest>,
+    ) -> Result<Response<pb::ListPatientsResponse>, Status> {
+        handle!(self, Rpc::ListPatients, request, patients::list_patients)
+    }
+
     async fn erase_patient(
         &self,
         request: Request<pb::ErasePatientRequest>,

@@ -151,6 +151,82 @@ async fn another_clinics_ids_are_not_found_like_missing_ones(b: Backend) {
     app.finish().await;
 }
 
+/// ListPatients: a clinic's own patients in id order, a page at a time,
+/// without one being erased or another clinic's.
+async fn a_clinic_lists_its_own_patients_a_page_at_a_time(b: Backend) {
+    let pki = Pki::new();
+    let Some(app) = token_app(b, &pki).await else {
+        return;
+    };
+    let token =
+        |clinic: &str, scope: &str| pki.credentials(Some(pki.token(clinic, scope, 300)), None);
+    let mut a = client(&app, &token("clinic-a", ALL_SCOPES)).await;
+    let mut b_client = client(&app, &token("clinic-b", ALL_SCOPES)).await;
+    for p in ["p-3", "p-1", "p-5", "p-2", "p-4"] {
+        a.register_patient(pb::RegisterPatientRequest {
+            patient_id: p.into(),
+        })
+        .await
+        .unwrap();
+    }
+    b_client
+        .register_patient(pb::RegisterPatientRequest {
+            patient_id: "p-b".into(),
+        })
+        .await
+        .unwrap();
+    client(&app, &token("clinic-a", "gaitq.patients.erase"))
+        .await
+        .erase_patient(pb::ErasePatientRequest {
+            patient_id: "p-3".into(),
+        })
+        .await
+        .unwrap();
+    let mut pages = Vec::new();
+    let mut page_token = String::new();
+    loop {
+        let r = a
+            .list_patients(pb::ListPatientsRequest {
+                page_size: 2,
+                page_token,
+            })
+            .await
+            .unwrap()
+            .into_inner();
+        pages.push(
+            r.patients
+                .iter()
+                .map(|p| p.patient_id.clone())
+                .collect::<Vec<_>>(),
+        );
+        if r.next_page_token.is_empty() {
+            break;
+        }
+        page_token = r.next_page_token;
+    }
+    assert_eq!(pages, [vec!["p-1", "p-2"], vec!["p-4", "p-5"]]);
+    let all = gaitq::grpc::client::list_patients(&https(&app), &token("clinic-b", "gaitq.read"))
+        .await
+        .unwrap();
+    assert_eq!(all.len(), 1);
+    assert_eq!(all[0].0, "p-b");
+    let bad = a
+        .list_patients(pb::ListPatientsRequest {
+            page_size: 2,
+            page_token: "x".into(),
+        })
+        .await
+        .unwrap_err();
+    assert_eq!(bad.code(), Code::InvalidArgument);
+    let denied = client(&app, &token("clinic-a", "gaitq.stream"))
+        .await
+        .list_patients(pb::ListPatientsRequest::default())
+        .await
+        .unwrap_err();
+    assert_eq!(denied.code(), Code::PermissionDenied);
+    app.finish().await;
+}
+
 async fn a_read_only_token_cannot_stream_and_stores_nothing(b: Backend) {
     let pki = Pki::new();
     let Some(app) = token_app(b, &pki).await else {
@@ -200,4 +276,5 @@ async fn a_read_only_token_cannot_stream_and_stores_nothing(b: Backend) {
 both_backends!(
     another_clinics_ids_are_not_found_like_missing_ones,
     a_read_only_token_cannot_stream_and_stores_nothing,
+    a_clinic_lists_its_own_patients_a_page_at_a_time,
 );

@@ -1,9 +1,12 @@
+//! ListPatients: the clinic's patients, a page at a time.
+//!
 //! ErasePatient: the patient marked first (its reads are NOT_FOUND and no
 //! session can start for it from then on), its frames deleted in batches,
 //! then its rows with the erasure's audit row. A platform that lost the
 //! answer retries: an erasure that stopped half way is finished, one that
 //! finished is NOT_FOUND.
 
+use super::queries::Page;
 use crate::grpc::api::Reason;
 use crate::grpc::pb;
 use crate::grpc::server::auth::Scope;
@@ -13,8 +16,44 @@ use crate::grpc::server::method::Rpc;
 use crate::live::open::OpenError;
 use crate::model::PatientId;
 use crate::storage::{Action, Marked};
+use crate::sys::clock::rfc3339;
 use tonic::{Request, Response, Status};
 use tracing::info;
+
+#[tracing::instrument(skip_all)]
+pub(in crate::grpc::server) async fn list_patients(
+    ctx: &Context,
+    request: Request<pb::ListPatientsRequest>,
+) -> Result<Response<pb::ListPatientsResponse>, Status> {
+    let access = ctx
+        .authorize(&request, Rpc::ListPatients, Action::Read, Scope::Read)
+        .await?;
+    let r = request.into_inner();
+    let event = access.event();
+    let result = async {
+        let page = Page::new(&r.page_token, r.page_size, |t| {
+            t.strip_prefix('p').map(str::to_owned)
+        })?;
+        let after = page.cursor.clone().unwrap_or_default();
+        let rows = access.store.list_patients(&after, page.limit + 1).await?;
+        let (rows, next_page_token) = page.cut(rows, |(id, _)| format!("p{id}"));
+        Ok::<_, ServiceError>(pb::ListPatientsResponse {
+            patients: rows
+                .into_iter()
+                .map(|(patient_id, created)| pb::Patient {
+                    patient_id,
+                    created_at: rfc3339(created),
+                })
+                .collect(),
+            next_page_token,
+        })
+    }
+    .await;
+    access
+        .finish(event, false, result.map_err(Status::from))
+        .await
+        .map(Response::new)
+}
 
 #[tracing::instrument(skip_all, fields(patient_ref = tracing::field::Empty))]
 pub(in crate::grpc::server) async fn erase_patient(
