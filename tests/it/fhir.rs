@@ -6,7 +6,8 @@
 //! official FHIR R4 JSON schema.
 
 use crate::process::{command, gaitq, tmp};
-use common::app::{Backend, TestApp, spawn_app};
+use common::app::{Backend, TestApp, spawn_app, until_interrupted};
+use common::proxy::Proxy;
 use common::wire::{calibrate_on, frames_request, imu_frames, next_batch, open_stream_on};
 use gaitq::fhir::resources::{Bundle, Observation, Resource};
 use gaitq::fhir::{IDENTIFIER_SYSTEM, LOINC, uuid_of};
@@ -399,7 +400,8 @@ async fn only_an_ended_session_is_exported(backend: Backend) {
     let rec = simulate(&opt).recording;
     calibrate_on(&app, "p-fhir-live", &rec).await;
     let start = requests::session_start("p-fhir-live", "walk", None);
-    let (tx, mut stream) = open_stream_on(app.client.clone(), start).await;
+    let proxy = Proxy::start(app.addr).await;
+    let (tx, mut stream) = open_stream_on(proxy.client().await, start).await;
     tx.send(frames_request(imu_frames(&rec, 0..200)))
         .await
         .unwrap();
@@ -419,25 +421,10 @@ async fn only_an_ended_session_is_exported(backend: Backend) {
     let live = export(session_id.clone(), 0).await.unwrap_err();
     assert_eq!(live.code(), Code::FailedPrecondition, "{live:?}");
     assert_eq!(reason(&live), Some(Reason::SessionStillOpen));
-    drop(tx);
-    drop(stream);
-    let mut client = app.client.clone();
-    let mut status = 0;
-    for _ in 0..100 {
-        status = client
-            .get_session(pb::GetSessionRequest {
-                session_id: session_id.clone(),
-            })
-            .await
-            .unwrap()
-            .into_inner()
-            .status;
-        if status == pb::SessionStatus::Interrupted as i32 {
-            break;
-        }
-        tokio::time::sleep(std::time::Duration::from_millis(50)).await;
-    }
-    assert_eq!(status, pb::SessionStatus::Interrupted as i32);
+    // The connection cut (a closed request stream would complete it).
+    proxy.cut();
+    drop((tx, stream));
+    until_interrupted(&app.store, &session_id).await;
     let answer = export(session_id.clone(), pb::FhirBundleType::Collection as i32)
         .await
         .unwrap()

@@ -5,8 +5,9 @@
 //! new session is untouched, and what needed the frames says
 //! FRAMES_EXPIRED: the angles, the watch, the FHIR curves, a resume.
 
-use common::app::{Backend, fresh_database, spawn_app_on};
+use common::app::{Backend, fresh_database, spawn_app_on, until_interrupted};
 use common::both_backends;
+use common::proxy::Proxy;
 use common::wire::{
     calibrate_on, frames_request, imu_frames, next_batch, open_stream_on, run_session,
 };
@@ -80,8 +81,11 @@ async fn old_frames_go_and_their_summaries_stay(b: Backend) {
         let (_, summary) = run_session(&a, start, batches.clone()).await.unwrap();
         old.push(summary);
     }
+    // Its connection cut: interrupted (a closed request stream would
+    // complete it).
+    let proxy = Proxy::start(a.addr).await;
     let (tx, mut stream) = open_stream_on(
-        a.client.clone(),
+        proxy.client().await,
         requests::session_start("p-old", "cut", None),
     )
     .await;
@@ -89,16 +93,11 @@ async fn old_frames_go_and_their_summaries_stay(b: Backend) {
         .await
         .unwrap();
     let cut = next_batch(&mut stream).await.session_id;
+    proxy.cut();
     drop((tx, stream));
+    until_interrupted(&a.store, &cut).await;
     let mut c = a.client.clone();
     let get = |id: String| pb::GetSessionRequest { session_id: id };
-    for _ in 0..100 {
-        let s = c.get_session(get(cut.clone())).await.unwrap().into_inner();
-        if s.status == pb::SessionStatus::Interrupted as i32 {
-            break;
-        }
-        tokio::time::sleep(Duration::from_millis(50)).await;
-    }
     let stored: u64 = old.iter().map(|s| s.frames_accepted).sum::<u64>()
         + c.get_session(get(cut.clone()))
             .await
