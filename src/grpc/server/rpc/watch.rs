@@ -113,7 +113,10 @@ pub(in crate::grpc::server) async fn watch_session(
 /// dropped: taken by the transport, or left in the queue of a watcher that
 /// went away.
 struct Queued {
-    msg: Option<pb::WatchSessionResponse>,
+    /// Boxed: the channel's blocks hold 32 slots from the start, and a
+    /// response inline (a summary is one of its variants) made them about
+    /// 47 KB a watcher (massif), the most of what a watcher took.
+    msg: Option<Box<pb::WatchSessionResponse>>,
     frames: usize,
     m: Arc<Metrics>,
 }
@@ -122,7 +125,7 @@ impl Queued {
     fn new(msg: pb::WatchSessionResponse, frames: usize, m: &Arc<Metrics>) -> Queued {
         m.watch_queued_frames.inc_by(frames as i64);
         Queued {
-            msg: Some(msg),
+            msg: Some(Box::new(msg)),
             frames,
             m: m.clone(),
         }
@@ -217,7 +220,7 @@ fn outlet(
         async move {
             if let Some(mut q) = rx.recv().await {
                 m.watch_frames_sent.inc_by(q.frames as u64);
-                let msg = q.msg.take().expect("taken once");
+                let msg = *q.msg.take().expect("taken once");
                 return Some((Ok(msg), (rx, last)));
             }
             let status = last.take()?.await.ok()?;
