@@ -1,7 +1,7 @@
 //! The Bundle, resource by resource.
 
-use super::datatypes::{absent_reason, body_site, category, quantity, reference, split};
-use super::figures::{self, Absent, Category, Figure, Results, Unit, Value};
+use super::datatypes::{body_site, category, reference, values};
+use super::figures::{self, Figure, Results};
 use super::resources::*;
 use super::{BundleKind, IDENTIFIER_SYSTEM, MissingCode, Options, Session, curves, uuid_of};
 use crate::kinematics::{SEGMENTS, Side};
@@ -109,18 +109,18 @@ impl Builder<'_> {
                 .concept(code, f.side)
                 .ok_or_else(|| MissingCode(code.to_owned()))
         };
-        let (value_quantity, value_integer, data_absent_reason) = split(&f.value);
+        let value = values(&f.value);
         let component = f
             .components
             .iter()
             .map(|(code, v)| {
-                let (value_quantity, value_integer, data_absent_reason) = split(v);
+                let v = values(v);
                 Ok(Component {
                     code: concept(code)?,
-                    value_quantity,
-                    value_integer,
-                    value_sampled_data: None,
-                    data_absent_reason,
+                    value_quantity: v.quantity,
+                    value_integer: v.integer,
+                    value_sampled_data: v.sampled,
+                    data_absent_reason: v.absent,
                 })
             })
             .collect::<Result<_, MissingCode>>()?;
@@ -137,9 +137,10 @@ impl Builder<'_> {
             subject: self.subject(),
             effective_period: self.period(),
             issued: rfc3339(self.options.now_us),
-            value_quantity,
-            value_integer,
-            data_absent_reason,
+            value_quantity: value.quantity,
+            value_integer: value.integer,
+            value_sampled_data: value.sampled,
+            data_absent_reason: value.absent,
             note: f
                 .notes
                 .iter()
@@ -190,61 +191,19 @@ pub fn bundle(
     };
     let (gaitq, set) = b.devices();
     let mut targets = Vec::new();
-    for f in figures::figures(results) {
-        let o = b.observation(&f, set)?;
-        let value = o.identifier[0].value.clone();
-        targets.push(b.add(value, Resource::Observation(Box::new(o)), "Observation"));
-    }
-    if let Some(angles) = options.curves {
-        for c in curves::curves(
+    let curves = options.curves.map_or_else(Vec::new, |angles| {
+        curves::curves(
             angles,
             results.figures,
             results.undetermined,
             curves::BUDGET_BYTES,
-        ) {
-            let kind = c.joint.kind;
-            let f = Figure {
-                code: format!("{}-angle-curves", kind.name()),
-                side: Some(c.joint.side),
-                joint: Some(kind),
-                category: Category::Exam,
-                value: Value::Integer(0),
-                components: Vec::new(),
-                notes: c.notes.clone(),
-            };
-            let mut o = b.observation(&f, set)?;
-            o.value_integer = None;
-            o.component = crate::kinematics::AngleKind::ALL
-                .iter()
-                .zip(&c.data)
-                .map(|(a, data)| {
-                    let code = format!("{}-{}-curve", kind.name(), figures::angle_code(kind, *a));
-                    let concept = options
-                        .codes
-                        .concept(&code, Some(c.joint.side))
-                        .ok_or_else(|| MissingCode(code.clone()))?;
-                    Ok(Component {
-                        code: concept,
-                        value_quantity: None,
-                        value_integer: None,
-                        value_sampled_data: data.as_ref().map(|d| SampledData {
-                            origin: quantity(0.0, Unit::Degrees),
-                            period: (c.period_ms * 1000.0).round() / 1000.0,
-                            dimensions: 1,
-                            data: d.clone(),
-                        }),
-                        data_absent_reason: data.is_none().then(|| {
-                            absent_reason(&Absent {
-                                code: "unknown",
-                                text: figures::UNDETERMINED.into(),
-                            })
-                        }),
-                    })
-                })
-                .collect::<Result<_, MissingCode>>()?;
-            let value = o.identifier[0].value.clone();
-            targets.push(b.add(value, Resource::Observation(Box::new(o)), "Observation"));
-        }
+        )
+    });
+    let curves = curves.iter().map(curves::JointCurves::figure);
+    for f in figures::figures(results).into_iter().chain(curves) {
+        let o = b.observation(&f, set)?;
+        let value = o.identifier[0].value.clone();
+        targets.push(b.add(value, Resource::Observation(Box::new(o)), "Observation"));
     }
     let calibration = Reference {
         reference: None,

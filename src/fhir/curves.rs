@@ -4,7 +4,7 @@
 //! cycles' mean curves (or, not walking, to every k-th sample), and says
 //! so.
 
-use super::figures::UNDETERMINED;
+use super::figures::{Absent, Category, Figure, UNDETERMINED, Value, angle_code};
 use crate::kinematics::gait::{SessionFigures, from_events};
 use crate::kinematics::{AngleKind, Joint, JointKind};
 use crate::model::AngleSeries;
@@ -21,6 +21,42 @@ pub struct JointCurves {
     pub period_ms: f64,
     pub data: [Option<String>; 3],
     pub notes: Vec<String>,
+}
+
+impl JointCurves {
+    /// As a figure: an Observation of the joint and side whose components
+    /// are its angles' curves (or why there is none).
+    pub fn figure(&self) -> Figure {
+        let kind = self.joint.kind;
+        Figure {
+            code: format!("{}-angle-curves", kind.name()),
+            side: Some(self.joint.side),
+            joint: Some(kind),
+            category: Category::Exam,
+            value: Value::InComponents,
+            components: AngleKind::ALL
+                .iter()
+                .zip(&self.data)
+                .map(|(a, data)| {
+                    let value = match data {
+                        Some(d) => Value::Curve {
+                            period_ms: self.period_ms,
+                            data: d.clone(),
+                        },
+                        None => Value::Absent(Absent {
+                            code: "unknown",
+                            text: UNDETERMINED.into(),
+                        }),
+                    };
+                    (
+                        format!("{}-{}-curve", kind.name(), angle_code(kind, *a)),
+                        value,
+                    )
+                })
+                .collect(),
+            notes: self.notes.clone(),
+        }
+    }
 }
 
 /// The curves of every joint that has angles; `undetermined` joints

@@ -82,10 +82,38 @@ pub(super) fn reference(uuid: Uuid) -> Reference {
     }
 }
 
-pub(super) fn split(v: &Value) -> (Option<Quantity>, Option<i64>, Option<CodeableConcept>) {
+/// A value as FHIR spells it: one of these is set, or none.
+#[derive(Default)]
+pub(super) struct Values {
+    pub quantity: Option<Quantity>,
+    pub integer: Option<i64>,
+    pub sampled: Option<SampledData>,
+    pub absent: Option<CodeableConcept>,
+}
+
+pub(super) fn values(v: &Value) -> Values {
     match v {
-        Value::Quantity(x, u) => (Some(quantity(*x, *u)), None, None),
-        Value::Integer(n) => (None, Some(*n), None),
-        Value::Absent(a) => (None, None, Some(absent_reason(a))),
+        Value::Quantity(x, u) => Values {
+            quantity: Some(quantity(*x, *u)),
+            ..Values::default()
+        },
+        Value::Integer(n) => Values {
+            integer: Some(*n),
+            ..Values::default()
+        },
+        Value::Curve { period_ms, data } => Values {
+            sampled: Some(SampledData {
+                origin: quantity(0.0, Unit::Degrees),
+                period: (period_ms * 1000.0).round() / 1000.0,
+                dimensions: 1,
+                data: data.clone(),
+            }),
+            ..Values::default()
+        },
+        Value::InComponents => Values::default(),
+        Value::Absent(a) => Values {
+            absent: Some(absent_reason(a)),
+            ..Values::default()
+        },
     }
 }

@@ -38,6 +38,14 @@ pub struct Absent {
 pub enum Value {
     Quantity(f64, Unit),
     Integer(i64),
+    /// A curve in degrees: milliseconds between samples, and the samples
+    /// separated by spaces (`E`: a sample without a value).
+    Curve {
+        period_ms: f64,
+        data: String,
+    },
+    /// None of its own: its components carry the values.
+    InComponents,
     Absent(Absent),
 }
 

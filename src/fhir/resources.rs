@@ -57,6 +57,8 @@ pub struct Observation {
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub value_integer: Option<i64>,
     #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub value_sampled_data: Option<SampledData>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
     pub data_absent_reason: Option<CodeableConcept>,
     #[serde(default, skip_serializing_if = "Vec::is_empty")]
     pub note: Vec<Annotation>,
