@@ -66,16 +66,14 @@ pub(in crate::grpc::server) async fn export_session_fhir(
             None
         };
         let fhir = &ctx.config.fhir;
-        let patient_system = fhir.patient_system.clone();
-        let codes = fhir.codes.clone();
         let results = fhir_results(&s);
         let bundle = fhir::bundle(
             session,
             &results,
             fhir::Options {
                 kind,
-                codes: &codes,
-                patient_system: &patient_system,
+                codes: &fhir.codes,
+                patient_system: &fhir.patient_system,
                 curves: curves.as_ref(),
                 now_us,
             },
