@@ -108,6 +108,24 @@ pub fn export(cmd: ExportCommand) -> Result<()> {
     Ok(())
 }
 
+/// A session id from the recording's own samples (any import format, a
+/// file or an export folder): the same recording exports under the same
+/// identifiers.
+fn recording_id(rec: &gaitq::model::Recording) -> String {
+    let mut h = Sha256::new();
+    for (t, f) in rec.times.iter().zip(&rec.frames) {
+        h.update(t.to_le_bytes());
+        for q in &f.orientations {
+            match q {
+                Some(q) => q.coords.iter().for_each(|c| h.update(c.to_le_bytes())),
+                None => h.update([0xff]),
+            }
+        }
+    }
+    let hex: String = h.finalize().iter().map(|b| format!("{b:02x}")).collect();
+    fhir::uuid_of(&format!("recording/{hex}")).to_string()
+}
+
 fn offline(a: &FhirArgs, input: &Path, kind: BundleKind) -> Result<Vec<u8>> {
     let (rec, _) = gaitq::formats::import(input)?;
     let (window, options) = a.calibration.resolve(&rec)?;
@@ -116,13 +134,7 @@ fn offline(a: &FhirArgs, input: &Path, kind: BundleKind) -> Result<Vec<u8>> {
     let streamed = gaitq::analysis::stream_recording(&rec, &calibration, a.exercise);
     let session_id = match &a.session {
         Some(id) => id.clone(),
-        None => {
-            let bytes =
-                std::fs::read(input).with_context(|| format!("reading {}", input.display()))?;
-            let digest = Sha256::digest(&bytes);
-            let hex: String = digest.iter().map(|b| format!("{b:02x}")).collect();
-            fhir::uuid_of(&format!("recording/{hex}")).to_string()
-        }
+        None => recording_id(&rec),
     };
     let period_us = match &a.started_at {
         Some(s) => {

@@ -381,10 +381,6 @@ async fn a_knee_exercise_carries_loinc_active_range_of_motion_per_side() {
     app.finish().await;
 }
 
-fn reason(s: &tonic::Status) -> Option<Reason> {
-    Reason::of(s)
-}
-
 /// A live session is FAILED_PRECONDITION; once the stream breaks it is
 /// interrupted and exported as `preliminary`; a missing session is
 /// NOT_FOUND, a bad bundle type INVALID_ARGUMENT; every call is audited.
@@ -420,7 +416,7 @@ async fn only_an_ended_session_is_exported(backend: Backend) {
     };
     let live = export(session_id.clone(), 0).await.unwrap_err();
     assert_eq!(live.code(), Code::FailedPrecondition, "{live:?}");
-    assert_eq!(reason(&live), Some(Reason::SessionStillOpen));
+    assert_eq!(Reason::of(&live), Some(Reason::SessionStillOpen));
     // The connection cut (a closed request stream would complete it).
     proxy.cut();
     drop((tx, stream));
@@ -438,7 +434,7 @@ async fn only_an_ended_session_is_exported(backend: Backend) {
         .await
         .unwrap_err();
     assert_eq!(
-        (missing.code(), reason(&missing)),
+        (missing.code(), Reason::of(&missing)),
         (Code::NotFound, Some(Reason::SessionNotFound))
     );
     let bad = export(session_id.clone(), 7).await.unwrap_err();
@@ -468,3 +464,36 @@ async fn only_an_ended_session_is_exported(backend: Backend) {
 }
 
 common::both_backends!(only_an_ended_session_is_exported);
+
+/// The real Xsens trial, an export folder, offline: a Bundle (checked by
+/// the schema step), under the same identifiers each time.
+#[test]
+fn a_recording_folder_exports_offline_under_the_same_ids_each_time() {
+    let trial = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/data/xsens-mtw-walking");
+    let export = |name: &str| {
+        let out = tmp(name);
+        let args = [
+            "export",
+            "fhir",
+            trial.to_str().unwrap(),
+            "--patient",
+            "p-trial",
+        ];
+        run(&[
+            &args[..],
+            &["--npose-seconds", "1", "-o", out.to_str().unwrap()],
+        ]
+        .concat());
+        std::fs::read(out).unwrap()
+    };
+    let (first, second) = (export("trial-1.json"), export("trial-2.json"));
+    keep("xsens-trial-offline-transaction", &first);
+    let urls = |b: &Bundle| {
+        b.entry
+            .iter()
+            .map(|e| e.full_url.clone())
+            .collect::<Vec<_>>()
+    };
+    assert_eq!(urls(&parse(&first)), urls(&parse(&second)));
+    assert!(!observations(&parse(&first)).is_empty());
+}
