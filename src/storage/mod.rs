@@ -20,6 +20,42 @@ macro_rules! kept {
     };
 }
 
+/// The session columns in `sessions::session_from_row`'s order, each
+/// after `$p` (a table alias and its dot, or nothing): the one list every
+/// query of sessions reads.
+macro_rules! session_columns {
+    ($p:literal) => {
+        concat!(
+            $p,
+            "session_id, ",
+            $p,
+            "patient_id, ",
+            $p,
+            "calibration_id, ",
+            $p,
+            "label, ",
+            $p,
+            "status, ",
+            $p,
+            "started_at_us, ",
+            $p,
+            "ended_at_us, ",
+            $p,
+            "frames_accepted, ",
+            $p,
+            "frames_rejected, ",
+            $p,
+            "frames_duplicate, ",
+            $p,
+            "state, ",
+            $p,
+            "lease_expires_us, ",
+            $p,
+            "frames_expired_at_us"
+        )
+    };
+}
+
 pub mod audit;
 mod calibrations;
 mod checkpoints;

@@ -10,15 +10,6 @@ use crate::session::SessionRecord;
 use serde::Deserialize;
 use sqlx::Row;
 
-/// The session columns in `session_from_row`'s order, prefixed `s.`.
-macro_rules! session_columns {
-    () => {
-        "s.session_id, s.patient_id, s.calibration_id, s.label, s.status, s.started_at_us, \
-         s.ended_at_us, s.frames_accepted, s.frames_rejected, s.frames_duplicate, s.state, \
-         s.lease_expires_us, s.frames_expired_at_us"
-    };
-}
-
 /// What a progress row says of a session's calibration.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct CalibrationQuality {
@@ -52,7 +43,7 @@ impl Store {
         let (t, id) = after.unwrap_or((i64::MIN, ""));
         let rows = sqlx::query(concat!(
             "SELECT ",
-            session_columns!(),
+            session_columns!("s."),
             ", c.body FROM sessions s JOIN calibrations c \
              ON c.tenant_id = s.tenant_id AND c.calibration_id = s.calibration_id \
              WHERE s.tenant_id = $1 AND s.patient_id = $2 \
@@ -94,7 +85,7 @@ impl Store {
     ) -> Result<Option<Vec<SessionRecord>>> {
         let rows = sqlx::query(concat!(
             "SELECT ",
-            session_columns!(),
+            session_columns!("s."),
             " FROM patients p LEFT JOIN sessions s \
              ON s.tenant_id = p.tenant_id AND s.patient_id = p.patient_id \
              AND s.started_at_us >= $3 AND s.started_at_us < $4 \

@@ -10,12 +10,7 @@ use sqlx::any::AnyRow;
 
 macro_rules! select_sessions {
     ($($rest:expr),+) => {
-        concat!(
-            "SELECT session_id, patient_id, calibration_id, label, status, started_at_us, ended_at_us, \
-             frames_accepted, frames_rejected, frames_duplicate, state, lease_expires_us, \
-             frames_expired_at_us FROM sessions ",
-            $($rest),+
-        )
+        concat!("SELECT ", session_columns!(""), " FROM sessions ", $($rest),+)
     };
 }
 
